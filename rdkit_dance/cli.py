@@ -1,0 +1,61 @@
+"""The ``rdkit-dance`` command line: a thin layer over the Python API.
+
+Each module that offers commands defines ``register_cli(subparsers)``, which adds its
+sub-commands and sets ``func`` on them; this file only collects them. Every command is also a
+function a notebook can call.
+
+Bad input gets a one-line message and a non-zero exit (2), never a traceback; ``--debug``
+shows the traceback for bug reports.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Modules that add sub-commands, in the order they appear in ``--help``.
+_COMMAND_MODULES = [
+    "rdkit_dance.synth",
+    "rdkit_dance.audio",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    parser = argparse.ArgumentParser(
+        prog="rdkit-dance",
+        description="Music to 3D dance with the Rhythm Dancer method.")
+    parser.add_argument("--version", action="version", version=f"rdkit-dance {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register_cli(sub)
+    return parser
+
+
+# Errors that mean "bad input", reported in one line. Anything else is a bug: traceback.
+_USER_ERRORS = (ValueError, OSError, KeyError, LookupError)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        rc = args.func(args)
+    except KeyboardInterrupt:
+        print("rdkit-dance: interrupted", file=sys.stderr)
+        return 130
+    except _USER_ERRORS as exc:
+        if args.debug:
+            raise
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"rdkit-dance {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

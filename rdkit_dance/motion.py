@@ -1,0 +1,336 @@
+"""The dance container: joints over time with their music, beats, codes and metadata.
+
+A :class:`Dance` holds ``joints`` (T, J, 3) in metres, y-up, at ``fps`` frames per second,
+plus what the pipeline knows about it: the music it goes with, the music beats as motion
+frames (``beat_frames``), where key motions sit (``key_frames``), the tokenizer codes, genre
+and seed. It is the unit every stage reads and writes (SPEC section 8).
+
+Root handling (SPEC section 3): the tokenizer eats root-relative joints (root position
+subtracted per frame) plus the root velocity in m/s; :func:`to_root_relative` and
+:func:`from_root_relative` go there and back exactly.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from .skeleton import FPS, NUM_JOINTS
+
+__all__ = ["Dance", "MotionError", "validate_joints", "resample_joints", "to_root_relative",
+           "from_root_relative", "windows"]
+
+
+class MotionError(ValueError):
+    """Motion data that cannot be used (wrong shape, NaN/inf, empty, bad frame rate)."""
+
+
+def validate_joints(joints: Any, num_joints: int | None = NUM_JOINTS, name: str = "joints",
+                    min_frames: int = 1) -> np.ndarray:
+    """Check a joints array and return it as float32 (T, J, 3).
+
+    Parameters
+    ----------
+    joints : array-like [shape=(T, J, 3) or (T, J*3)]
+        Joint positions, metres.
+    num_joints : int or None
+        Required J (24 for SMPL-24); ``None`` accepts any.
+    name : str
+        What to call the array in error messages (e.g. a file name).
+    min_frames : int
+        Fewest frames accepted.
+
+    Raises
+    ------
+    MotionError
+        On a wrong shape, too few frames, or a NaN/inf value (the message says which frame).
+    """
+    try:
+        arr = np.asarray(joints, dtype=np.float32)
+    except (TypeError, ValueError) as exc:
+        raise MotionError(f"{name}: not a numeric array ({exc})") from None
+    if arr.ndim == 2 and num_joints is not None and arr.shape[1] == 3 * num_joints:
+        arr = arr.reshape(len(arr), num_joints, 3)
+    if arr.ndim != 3 or arr.shape[-1] != 3:
+        want = f"(T, {num_joints}, 3)" if num_joints else "(T, J, 3)"
+        raise MotionError(f"{name}: expected shape {want}, got {arr.shape}")
+    if num_joints is not None and arr.shape[1] != num_joints:
+        raise MotionError(f"{name}: expected {num_joints} joints, got {arr.shape[1]} "
+                          f"(shape {arr.shape})")
+    if arr.shape[0] < min_frames:
+        raise MotionError(f"{name}: {arr.shape[0]} frames, need at least {min_frames}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        frames = np.unique(np.nonzero(bad)[0])
+        raise MotionError(f"{name}: {bad.sum()} NaN/inf values, first at frame {frames[0]} "
+                          f"({len(frames)} frames affected)")
+    return arr
+
+
+def resample_joints(joints: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.ndarray:
+    """Resample joint trajectories to another frame rate by linear interpolation in time.
+
+    Linear interpolation of positions is exact for the constant-velocity parts and keeps bone
+    lengths to second order; it is what AIST++ tools and fairmotion do for positions.
+
+    Parameters
+    ----------
+    joints : np.ndarray [shape=(T, J, 3)]
+    fps_in, fps_out : float
+        Frame rates, frames per second.
+
+    Returns
+    -------
+    np.ndarray [shape=(T', J, 3)], T' = floor((T - 1) * fps_out / fps_in) + 1
+    """
+    if not (np.isfinite(fps_in) and fps_in > 0 and np.isfinite(fps_out) and fps_out > 0):
+        raise MotionError(f"frame rates must be positive, got {fps_in} -> {fps_out}")
+    joints = np.asarray(joints)
+    T = joints.shape[0]
+    if T == 0:
+        raise MotionError("cannot resample an empty motion")
+    if abs(fps_in - fps_out) < 1e-9 or T == 1:
+        return joints.copy()
+    duration = (T - 1) / fps_in
+    n_out = int(np.floor(duration * fps_out + 1e-6)) + 1
+    t_out = np.arange(n_out) / fps_out
+    x = t_out * fps_in
+    i0 = np.clip(np.floor(x).astype(int), 0, T - 1)
+    i1 = np.clip(i0 + 1, 0, T - 1)
+    w = (x - i0)[:, None, None]
+    return ((1.0 - w) * joints[i0] + w * joints[i1]).astype(joints.dtype)
+
+
+def to_root_relative(joints: np.ndarray, fps: float = FPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split motion into root-relative joints and root velocity (SPEC section 3).
+
+    Returns
+    -------
+    rel : np.ndarray [shape=(T, J, 3)]
+        Joints minus the root (joint 0) of the same frame; ``rel[:, 0] == 0``.
+    velocity : np.ndarray [shape=(T, 3)]
+        Root velocity in m/s: ``(root[t+1] - root[t]) * fps``; the last frame repeats the one
+        before (zero for a single frame).
+    start : np.ndarray [shape=(3,)]
+        Root position of the first frame, so :func:`from_root_relative` is exact.
+    """
+    joints = np.asarray(joints)
+    root = joints[:, :1]
+    rel = joints - root
+    velocity = np.zeros((len(joints), 3), dtype=joints.dtype)
+    if len(joints) > 1:
+        velocity[:-1] = (root[1:, 0] - root[:-1, 0]) * fps
+        velocity[-1] = velocity[-2]
+    return rel, velocity, root[0, 0].copy()
+
+
+def from_root_relative(rel: np.ndarray, velocity: np.ndarray, start: np.ndarray | None = None,
+                       fps: float = FPS) -> np.ndarray:
+    """Inverse of :func:`to_root_relative`: integrate the root velocity and add it back.
+
+    ``root[0] = start`` and ``root[t] = root[t-1] + velocity[t-1] / fps``.
+    """
+    rel = np.asarray(rel)
+    velocity = np.asarray(velocity, dtype=np.float64)
+    if velocity.shape != (len(rel), 3):
+        raise MotionError(f"velocity must have shape ({len(rel)}, 3), got {velocity.shape}")
+    start = np.zeros(3) if start is None else np.asarray(start, dtype=np.float64)
+    root = np.empty((len(rel), 3))
+    root[0] = start
+    if len(rel) > 1:
+        root[1:] = start + np.cumsum(velocity[:-1], axis=0) / fps
+    out = rel.astype(np.float64) + root[:, None, :]
+    return out.astype(rel.dtype if rel.dtype.kind == "f" else np.float32)
+
+
+def windows(n_frames: int, length: int, stride: int | None = None) -> list[tuple[int, int]]:
+    """Start/stop frame pairs of training windows over a clip of ``n_frames`` frames.
+
+    Windows of ``length`` frames every ``stride`` frames (default ``length // 2``); the last
+    window is shifted to end at the clip's end so no frames are dropped. A clip shorter than
+    ``length`` yields no windows.
+    """
+    if length <= 0:
+        raise ValueError(f"window length must be positive, got {length}")
+    stride = stride or max(1, length // 2)
+    if n_frames < length:
+        return []
+    starts = list(range(0, n_frames - length + 1, stride))
+    if starts[-1] + length < n_frames:
+        starts.append(n_frames - length)
+    return [(s, s + length) for s in starts]
+
+
+def _as_int_array(x: Any, name: str) -> np.ndarray | None:
+    if x is None:
+        return None
+    arr = np.asarray(x)
+    if arr.size == 0:
+        return arr.astype(np.int64).reshape(-1)
+    if not np.issubdtype(arr.dtype, np.integer):
+        if not np.all(np.isfinite(arr)) or not np.allclose(arr, np.round(arr)):
+            raise MotionError(f"{name} must be integers")
+    return arr.astype(np.int64)
+
+
+@dataclass
+class Dance:
+    """A dance: joints over time plus its music, beats, codes and metadata.
+
+    Attributes
+    ----------
+    joints : np.ndarray [shape=(T, J, 3)], float32
+        Joint positions, metres, y-up (SMPL-24 order when J = 24).
+    fps : float
+        Frames per second (60 is canonical).
+    music : str or None
+        Path or name of the music.
+    beat_frames : np.ndarray [shape=(K,)], int, or None
+        Music beats, as motion frame indices.
+    key_frames : np.ndarray, int, or None
+        Frames where key motions sit.
+    top_codes, bottom_codes : np.ndarray, int, or None
+        Tokenizer codes (top at fps/16, bottom at fps/4).
+    genre : str or None
+    seed : int or None
+    name : str or None
+    meta : dict
+        Anything else (source file, key-pose sequence, ...); saved as JSON in ``.npz``.
+    """
+
+    joints: np.ndarray
+    fps: float = FPS
+    music: str | None = None
+    beat_frames: np.ndarray | None = None
+    key_frames: np.ndarray | None = None
+    top_codes: np.ndarray | None = None
+    bottom_codes: np.ndarray | None = None
+    genre: str | None = None
+    seed: int | None = None
+    name: str | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.joints = validate_joints(self.joints, num_joints=None, name=self.name or "joints")
+        fps = float(self.fps)
+        if not (np.isfinite(fps) and fps > 0):
+            raise MotionError(f"fps must be positive, got {self.fps}")
+        self.fps = fps
+        for attr in ("beat_frames", "key_frames", "top_codes", "bottom_codes"):
+            setattr(self, attr, _as_int_array(getattr(self, attr), attr))
+        if self.seed is not None:
+            self.seed = int(self.seed)
+
+    # -- basic facts -------------------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        """Number of frames T."""
+        return int(self.joints.shape[0])
+
+    @property
+    def num_joints(self) -> int:
+        return int(self.joints.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Length in seconds (T / fps)."""
+        return self.n_frames / self.fps
+
+    @property
+    def beat_times(self) -> np.ndarray | None:
+        """Music beats in seconds (``beat_frames / fps``)."""
+        return None if self.beat_frames is None else self.beat_frames / self.fps
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def __repr__(self) -> str:
+        bits = [f"{self.n_frames} frames", f"{self.num_joints} joints", f"{self.fps:g} fps",
+                f"{self.duration:.2f} s"]
+        if self.genre:
+            bits.append(f"genre={self.genre!r}")
+        if self.beat_frames is not None:
+            bits.append(f"{len(self.beat_frames)} beats")
+        if self.name:
+            bits.insert(0, repr(self.name))
+        return f"Dance({', '.join(bits)})"
+
+    def replace(self, **changes: Any) -> "Dance":
+        """A copy with some fields changed (like :func:`dataclasses.replace`)."""
+        return dataclasses.replace(self, **changes)
+
+    def copy(self) -> "Dance":
+        return self.replace(joints=self.joints.copy(), meta=dict(self.meta))
+
+    # -- frames and time ---------------------------------------------------------------------
+    def resample(self, fps: float = FPS) -> "Dance":
+        """This dance at another frame rate; beat/key frames are rescaled, codes dropped
+        (they belong to the old timing)."""
+        if abs(fps - self.fps) < 1e-9:
+            return self.copy()
+        joints = resample_joints(self.joints, self.fps, fps)
+        scale = fps / self.fps
+
+        def rescale(f):
+            if f is None:
+                return None
+            return np.clip(np.round(f * scale).astype(np.int64), 0, len(joints) - 1)
+
+        return self.replace(joints=joints, fps=fps, beat_frames=rescale(self.beat_frames),
+                            key_frames=rescale(self.key_frames), top_codes=None,
+                            bottom_codes=None, meta=dict(self.meta))
+
+    def slice(self, start: int, stop: int) -> "Dance":
+        """Frames ``start:stop``, with beat/key frames shifted and kept if inside."""
+        start, stop, _ = slice(start, stop).indices(self.n_frames)
+        if stop <= start:
+            raise MotionError(f"empty slice {start}:{stop} of a {self.n_frames}-frame dance")
+
+        def shift(f):
+            if f is None:
+                return None
+            f = f[(f >= start) & (f < stop)]
+            return f - start
+
+        return self.replace(joints=self.joints[start:stop].copy(),
+                            beat_frames=shift(self.beat_frames), key_frames=shift(self.key_frames),
+                            top_codes=None, bottom_codes=None, meta=dict(self.meta))
+
+    # -- root handling -----------------------------------------------------------------------
+    def root_relative(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(rel (T,J,3), root_velocity (T,3) m/s, start (3,))``; see :func:`to_root_relative`."""
+        return to_root_relative(self.joints, self.fps)
+
+    @classmethod
+    def from_root_relative(cls, rel: np.ndarray, velocity: np.ndarray,
+                           start: np.ndarray | None = None, fps: float = FPS,
+                           **fields: Any) -> "Dance":
+        """Build a dance from root-relative joints and a root velocity (m/s)."""
+        return cls(joints=from_root_relative(rel, velocity, start, fps), fps=fps, **fields)
+
+    def on_floor(self, floor: float = 0.0) -> "Dance":
+        """Shift vertically so the lowest joint over the whole dance touches ``floor``
+        (metres). Joints are ankle/toe centres, so this puts the feet on the floor."""
+        j = self.joints.copy()
+        j[..., 1] -= j[..., 1].min() - floor
+        return self.replace(joints=j, meta=dict(self.meta))
+
+    def windows(self, length: int, stride: int | None = None) -> Iterator["Dance"]:
+        """Training windows of ``length`` frames (see :func:`windows`)."""
+        for a, b in windows(self.n_frames, length, stride):
+            yield self.slice(a, b)
+
+    # -- files -------------------------------------------------------------------------------
+    def save(self, path: str | Path, **kwargs: Any) -> Path:
+        """Write ``.npz`` (our format, SPEC section 8) or ``.bvh`` by the file extension."""
+        from .formats import save_dance
+        return save_dance(self, path, **kwargs)
+
+    @classmethod
+    def load(cls, path: str | Path, **kwargs: Any) -> "Dance":
+        """Read any supported file; see :func:`rdkit_dance.load_dance`."""
+        from .formats import load_dance
+        return load_dance(path, **kwargs)

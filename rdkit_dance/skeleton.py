@@ -1,0 +1,250 @@
+"""The SMPL-24 skeleton and vectorised forward kinematics.
+
+Joint names, parents, rest offsets and the rest pose are facts of the SMPL body model (zero
+shape, y-up, metres) as published in Stanford-TML/EDGE ``vis.py`` (MIT licence); the pelvis
+rest position is the one for which the rest joints reproduce the body constants used by the
+AIST++ API geometric features. Forward kinematics follows SPEC section 2::
+
+    p_root = trans + pelvis_rest
+    R_world(k) = R_world(parent) @ R_local(k)
+    p_k = p_parent + R_world(parent) @ offset_k
+
+Only numpy is imported here: ``import rdkit_dance`` stays light.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "JOINT_NAMES", "PARENTS", "OFFSETS", "REST_POSITIONS", "PELVIS_REST", "NUM_JOINTS", "FPS",
+    "axis_angle_to_matrix", "matrix_to_axis_angle", "forward_kinematics", "rest_pose",
+    "bone_lengths", "joint_index", "children", "LEFT_RIGHT_PAIRS",
+]
+
+#: Canonical motion frame rate (AIST++ is 60 fps).
+FPS = 60
+
+JOINT_NAMES: tuple[str, ...] = (
+    "root", "lhip", "rhip", "belly", "lknee", "rknee", "spine", "lankle", "rankle", "chest",
+    "ltoes", "rtoes", "neck", "linshoulder", "rinshoulder", "head", "lshoulder", "rshoulder",
+    "lelbow", "relbow", "lwrist", "rwrist", "lhand", "rhand",
+)
+PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17,
+                            18, 19, 20, 21)
+NUM_JOINTS = 24
+
+#: Rest offset of every joint from its parent, metres (SMPL zero shape, y-up).
+OFFSETS = np.array([
+    (0.0, 0.0, 0.0),
+    (0.05858135, -0.08228004, -0.01766408),
+    (-0.06030973, -0.09051332, -0.01354254),
+    (0.00443945, 0.12440352, -0.03838522),
+    (0.04345142, -0.38646945, 0.008037),
+    (-0.04325663, -0.38368791, -0.00484304),
+    (0.00448844, 0.1379564, 0.02682033),
+    (-0.01479032, -0.42687458, -0.037428),
+    (0.01905555, -0.4200455, -0.03456167),
+    (-0.00226458, 0.05603239, 0.00285505),
+    (0.04105436, -0.06028581, 0.12204243),
+    (-0.03483987, -0.06210566, 0.13032329),
+    (-0.0133902, 0.21163553, -0.03346758),
+    (0.07170245, 0.11399969, -0.01889817),
+    (-0.08295366, 0.11247234, -0.02370739),
+    (0.01011321, 0.08893734, 0.05040987),
+    (0.12292141, 0.04520509, -0.019046),
+    (-0.11322832, 0.04685326, -0.00847207),
+    (0.2553319, -0.01564902, -0.02294649),
+    (-0.26012748, -0.01436928, -0.03126873),
+    (0.26570925, 0.01269811, -0.00737473),
+    (-0.26910836, 0.00679372, -0.00602676),
+    (0.08669055, -0.01063603, -0.01559429),
+    (-0.0887537, -0.00865157, -0.01010708),
+], dtype=np.float64)
+
+#: Rest position of every joint, metres (pelvis at PELVIS_REST).
+REST_POSITIONS = np.array([
+    (-0.00217368, -0.24078914, 0.02858379),
+    (0.05640767, -0.32306918, 0.01091971),
+    (-0.06248341, -0.33130246, 0.01504125),
+    (0.00226577, -0.11638562, -0.00980143),
+    (0.09985909, -0.70953863, 0.01895671),
+    (-0.10574004, -0.71499038, 0.01019821),
+    (0.00675421, 0.02157078, 0.0170189),
+    (0.08506877, -1.13641321, -0.01847129),
+    (-0.08668449, -1.13503588, -0.02436346),
+    (0.00448963, 0.07760317, 0.01987395),
+    (0.12612313, -1.19669902, 0.10357114),
+    (-0.12152436, -1.19714154, 0.10595983),
+    (-0.00890057, 0.2892387, -0.01359363),
+    (0.07619208, 0.19160286, 0.00097578),
+    (-0.07846403, 0.19007551, -0.00383344),
+    (0.00121264, 0.37817604, 0.03681624),
+    (0.19911349, 0.23680795, -0.01807022),
+    (-0.19169235, 0.23692877, -0.01230551),
+    (0.45444539, 0.22115892, -0.04101671),
+    (-0.45181983, 0.22255949, -0.04357424),
+    (0.72015464, 0.23385704, -0.04839144),
+    (-0.72092819, 0.22935321, -0.049601),
+    (0.80684519, 0.22322101, -0.06398573),
+    (-0.80968189, 0.22070164, -0.05970808),
+], dtype=np.float64)
+
+#: Pelvis position of the rest pose; FK adds it to ``smpl_trans``.
+PELVIS_REST = REST_POSITIONS[0].copy()
+
+#: (left, right) joint index pairs, for mirroring and symmetric checks.
+LEFT_RIGHT_PAIRS: tuple[tuple[int, int], ...] = tuple(
+    (i, JOINT_NAMES.index("r" + n[1:])) for i, n in enumerate(JOINT_NAMES)
+    if n.startswith("l") and "r" + n[1:] in JOINT_NAMES
+)
+
+
+def joint_index(name: str) -> int:
+    """Index of an SMPL-24 joint by name (``'lwrist'`` -> 20)."""
+    try:
+        return JOINT_NAMES.index(name)
+    except ValueError:
+        raise KeyError(f"unknown SMPL-24 joint {name!r}; known: {', '.join(JOINT_NAMES)}") from None
+
+
+def children(parents=PARENTS) -> list[list[int]]:
+    """Child indices of every joint."""
+    out: list[list[int]] = [[] for _ in parents]
+    for k, p in enumerate(parents):
+        if p >= 0:
+            out[p].append(k)
+    return out
+
+
+def axis_angle_to_matrix(axis_angle: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula, vectorised.
+
+    Parameters
+    ----------
+    axis_angle : np.ndarray [shape=(..., 3)]
+        Rotation vectors (axis times angle, radians).
+
+    Returns
+    -------
+    np.ndarray [shape=(..., 3, 3)]
+        Rotation matrices.
+    """
+    aa = np.asarray(axis_angle, dtype=np.float64)
+    angle = np.linalg.norm(aa, axis=-1, keepdims=True)
+    # Small angles: axis is arbitrary, use the first-order series to stay exact near zero.
+    safe = np.where(angle < 1e-12, 1.0, angle)
+    axis = aa / safe
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    zeros = np.zeros_like(x)
+    K = np.stack([zeros, -z, y, z, zeros, -x, -y, x, zeros], axis=-1).reshape(aa.shape[:-1] + (3, 3))
+    s = np.sin(angle)[..., None]
+    c = np.cos(angle)[..., None]
+    eye = np.eye(3)
+    R = eye + s * K + (1.0 - c) * (K @ K)
+    small = (angle < 1e-12)[..., 0]
+    if np.any(small):
+        R[small] = eye
+    return R
+
+
+def matrix_to_axis_angle(R: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`axis_angle_to_matrix` (angles in [0, pi]).
+
+    Parameters
+    ----------
+    R : np.ndarray [shape=(..., 3, 3)]
+
+    Returns
+    -------
+    np.ndarray [shape=(..., 3)]
+    """
+    R = np.asarray(R, dtype=np.float64)
+    # Through the quaternion: numerically stable for every angle, including pi.
+    q = matrix_to_quaternion(R)
+    w = np.clip(q[..., 0], -1.0, 1.0)
+    v = q[..., 1:]
+    sin_half = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(sin_half, w)
+    scale = np.where(sin_half < 1e-12, 2.0, angle / np.where(sin_half < 1e-12, 1.0, sin_half))
+    return v * scale[..., None]
+
+
+def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Rotation matrices to unit quaternions (w, x, y, z) with w >= 0."""
+    R = np.asarray(R, dtype=np.float64)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    # Shepperd's method: pick the largest of the four candidates for stability.
+    t = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
+                  1 - m00 - m11 + m22], axis=-1)
+    k = np.argmax(t, axis=-1)
+    q = np.empty(R.shape[:-2] + (4,))
+    r = np.sqrt(np.maximum(np.take_along_axis(t, k[..., None], -1)[..., 0], 1e-300)) * 0.5
+    f = 0.25 / r
+    c0, c1, c2, c3 = (k == 0), (k == 1), (k == 2), (k == 3)
+    q[..., 0] = np.where(c0, r, np.where(c1, (R[..., 2, 1] - R[..., 1, 2]) * f,
+                 np.where(c2, (R[..., 0, 2] - R[..., 2, 0]) * f, (R[..., 1, 0] - R[..., 0, 1]) * f)))
+    q[..., 1] = np.where(c0, (R[..., 2, 1] - R[..., 1, 2]) * f, np.where(c1, r,
+                 np.where(c2, (R[..., 0, 1] + R[..., 1, 0]) * f, (R[..., 0, 2] + R[..., 2, 0]) * f)))
+    q[..., 2] = np.where(c0, (R[..., 0, 2] - R[..., 2, 0]) * f, np.where(c1, (R[..., 0, 1] + R[..., 1, 0]) * f,
+                 np.where(c2, r, (R[..., 1, 2] + R[..., 2, 1]) * f)))
+    q[..., 3] = np.where(c0, (R[..., 1, 0] - R[..., 0, 1]) * f, np.where(c1, (R[..., 0, 2] + R[..., 2, 0]) * f,
+                 np.where(c2, (R[..., 1, 2] + R[..., 2, 1]) * f, r)))
+    q *= np.where(q[..., :1] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def forward_kinematics(poses: np.ndarray, trans: np.ndarray | None = None,
+                       offsets: np.ndarray = OFFSETS, parents=PARENTS,
+                       root_rest: np.ndarray = PELVIS_REST) -> np.ndarray:
+    """Joint positions from SMPL axis-angle poses (SPEC section 2).
+
+    Parameters
+    ----------
+    poses : np.ndarray [shape=(T, 72) or (T, 24, 3)]
+        Local axis-angle rotation of each joint (AIST++ ``smpl_poses``), radians.
+    trans : np.ndarray [shape=(T, 3)], optional
+        Root translation, metres (AIST++ ``smpl_trans / smpl_scaling``). Zero if omitted.
+    offsets, parents, root_rest
+        The skeleton; SMPL-24 by default.
+
+    Returns
+    -------
+    np.ndarray [shape=(T, 24, 3)], float64
+        Joint positions, metres, y-up.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    J = len(parents)
+    if poses.ndim == 2 and poses.shape[1] == 3 * J:
+        poses = poses.reshape(len(poses), J, 3)
+    if poses.ndim != 3 or poses.shape[1:] != (J, 3):
+        raise ValueError(f"poses must have shape (T, {3 * J}) or (T, {J}, 3); got {poses.shape}")
+    T = poses.shape[0]
+    if trans is None:
+        trans = np.zeros((T, 3))
+    trans = np.asarray(trans, dtype=np.float64)
+    if trans.shape != (T, 3):
+        raise ValueError(f"trans must have shape ({T}, 3); got {trans.shape}")
+    R_local = axis_angle_to_matrix(poses)
+    R_world = np.empty_like(R_local)
+    pos = np.empty((T, J, 3))
+    for k, p in enumerate(parents):  # parents precede children in SMPL order
+        if p < 0:
+            R_world[:, k] = R_local[:, k]
+            pos[:, k] = trans + root_rest
+        else:
+            R_world[:, k] = R_world[:, p] @ R_local[:, k]
+            pos[:, k] = pos[:, p] + R_world[:, p] @ offsets[k]
+    return pos
+
+
+def rest_pose() -> np.ndarray:
+    """The SMPL-24 rest pose, shape (24, 3), metres (a copy)."""
+    return REST_POSITIONS.copy()
+
+
+def bone_lengths(joints: np.ndarray, parents=PARENTS) -> np.ndarray:
+    """Length of every bone (joint to parent), shape (..., J-1), metres."""
+    joints = np.asarray(joints)
+    idx = [k for k, p in enumerate(parents) if p >= 0]
+    par = [parents[k] for k in idx]
+    return np.linalg.norm(joints[..., idx, :] - joints[..., par, :], axis=-1)
