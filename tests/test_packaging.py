@@ -1,0 +1,88 @@
+"""Packaging: environment.yml agrees with pyproject.toml; the import stays light and fast."""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# pip name -> conda name where they differ
+CONDA_NAMES = {"torch": "pytorch", "soundfile": "pysoundfile"}
+
+
+def _req_name_spec(req: str) -> tuple[str, str]:
+    m = re.match(r"^\s*([A-Za-z0-9_.\-]+)\s*(.*)$", req)
+    assert m, req
+    return m.group(1).lower(), m.group(2).replace(" ", "")
+
+
+def _env_entries() -> tuple[dict[str, str], dict[str, str]]:
+    conda, pip = {}, {}
+    in_pip = False
+    for line in (ROOT / "environment.yml").read_text().splitlines():
+        s = line.split("#")[0].rstrip()
+        if not s.strip():
+            continue
+        if s.strip() == "- pip:":
+            in_pip = True
+            continue
+        m = re.match(r"^(\s*)- (.+)$", s)
+        if not m:
+            in_pip = False if not s.startswith(" ") else in_pip
+            continue
+        indent, item = len(m.group(1)), m.group(2).strip()
+        if indent <= 2:
+            in_pip = False
+        target = pip if in_pip else conda
+        if item.startswith("-e") or item == "pip":
+            continue
+        name, spec = _req_name_spec(item.replace("=", "==", 1) if re.match(r"^[\w\-]+=[^=<>]", item) else item)
+        target[name] = spec
+    return conda, pip
+
+
+def test_environment_yml_matches_pyproject():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    reqs = list(project["dependencies"]) + list(project["optional-dependencies"]["dev"])
+    conda, pip = _env_entries()
+    missing, mismatched = [], []
+    for req in reqs:
+        name, spec = _req_name_spec(req)
+        cname = CONDA_NAMES.get(name, name)
+        if cname in conda:
+            got = conda[cname]
+        elif name in pip:
+            got = pip[name]
+        else:
+            missing.append(name)
+            continue
+        if got != spec:
+            mismatched.append(f"{name}: pyproject {spec!r} vs environment.yml {got!r}")
+    assert not missing, f"in pyproject.toml but not environment.yml: {missing}"
+    assert not mismatched, "version bounds differ: " + "; ".join(mismatched)
+    assert conda.get("python", "").startswith("==3."), "environment.yml should pin a python"
+
+
+def test_torch_not_pinned_exactly():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    torch_req = [r for r in project["dependencies"] if r.startswith("torch")]
+    assert torch_req and "==" not in torch_req[0], "a library must not pin torch exactly"
+
+
+def test_import_is_light_and_fast():
+    code = ("import sys, time; t=time.perf_counter(); import rdkit_dance; dt=time.perf_counter()-t;"
+            "heavy=[m for m in ('torch','librosa','pyvista','vtk','matplotlib','networkx','numba')"
+            " if m in sys.modules]; print(repr(heavy), dt)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    heavy, dt = out.stdout.rsplit(" ", 1)
+    assert heavy.strip() == "[]", f"import rdkit_dance pulled in {heavy}"
+    assert float(dt) < 2.0, f"import took {dt} s"
+
+
+def test_console_script_runs():
+    out = subprocess.run([sys.executable, "-m", "rdkit_dance.cli", "--version"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0 and "rdkit-dance" in out.stdout
