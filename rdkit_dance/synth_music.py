@@ -115,9 +115,9 @@ STYLES: dict[str, MusicStyle] = {
     # Breakbeat / boom-bap for breaking: swung 16ths, syncopated kick, hard backbeat.
     "breaking": MusicStyle(
         name="breaking", meter=4, tempo_range=(95.0, 125.0), swing=0.22,
-        kick="X.....x.X.o.....",
-        snare="....X..o....X.o.",
-        hat="X.x.X.x.X.x.X.xo",
+        kick="X.....o.X.......",
+        snare="....X.......X...",
+        hat="X.o.X.o.X.o.X.o.",
         open_hat="................",
         bass=((0, 0, 3), (6, 0, 2), (8, 7, 3), (12, 10, 2), (14, 12, 2)),
         chords=((0, 2), (8, 2)),
@@ -130,7 +130,7 @@ STYLES: dict[str, MusicStyle] = {
         name="house", meter=4, tempo_range=(118.0, 132.0), swing=0.08,
         kick="X...X...X...X...",
         snare="....X.......X...",
-        hat="X.xoX.xoX.xoX.xo",
+        hat="X.o.X.o.X.o.X.o.",
         open_hat="..o...o...o...o.",
         bass=((0, 0, 2), (2, 12, 1), (4, 0, 2), (8, 0, 2), (10, 12, 1), (12, 7, 2)),
         chords=((0, 3), (6, 2), (12, 2)),
@@ -141,9 +141,9 @@ STYLES: dict[str, MusicStyle] = {
     # Funk for popping: straight, tight 16ths, punchy snare, staccato bass and stabs.
     "popping": MusicStyle(
         name="popping", meter=4, tempo_range=(92.0, 118.0), swing=0.0,
-        kick="X.....o.X..x....",
+        kick="X.....o.X..o....",
         snare="....X.......X...",
-        hat="XoxoXoxoXoxoXoxo",
+        hat="XoooXoooXoooXooo",
         open_hat="..............o.",
         bass=((0, 0, 1.5), (3, 12, 1), (4, 10, 1), (8, 0, 1.5), (10, 3, 1), (12, 5, 1),
               (14, 7, 1)),
@@ -252,14 +252,19 @@ def _env(n: int, sr: int, attack: float, decay: float) -> np.ndarray:
     return e
 
 
-def _kick(sr: int, f0: float, f1: float) -> np.ndarray:
-    # A sine whose pitch sweeps down exponentially (the classic 808/909 body) plus a click.
+def _kick(sr: int, f0: float, f1: float, rng: np.random.Generator) -> np.ndarray:
+    # A sine whose pitch sweeps down exponentially (the classic 808/909 body) plus a beater
+    # click of high-passed noise. The click matters for beat tracking: an onset envelope
+    # averages spectral flux over mel bands, and a body alone covers only the lowest few, so
+    # without it the snare would outweigh the downbeat kick by about 5:1.
+    from scipy.signal import butter, sosfilt
     n = int(0.35 * sr)
     t = np.arange(n) / sr
     freq = f1 + (f0 - f1) * np.exp(-t / 0.035)
     body = np.sin(2 * np.pi * np.cumsum(freq) / sr) * np.exp(-t / 0.12)
-    click = np.exp(-t / 0.002) * 0.5
-    return body + click
+    sos = butter(2, min(2000.0, 0.4 * sr), btype="high", fs=sr, output="sos")
+    click = sosfilt(sos, rng.standard_normal(n)) * np.exp(-t / 0.006)
+    return body + 0.8 * click
 
 
 def _snare(sr: int, rng: np.random.Generator) -> np.ndarray:
@@ -403,7 +408,7 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
     lv = st.levels or _DEFAULT_LEVELS
 
     # One-shot drum sounds, made once per track (the seed fixes their noise).
-    sounds = {"kick": _kick(sr, *st.kick_pitch), "snare": _snare(sr, rng),
+    sounds = {"kick": _kick(sr, *st.kick_pitch, rng), "snare": _snare(sr, rng),
               "hat": _hat(sr, rng, 0.015), "open_hat": _hat(sr, rng, 0.12)}
     drums = np.zeros(n)
     bass = np.zeros(n)
@@ -433,9 +438,10 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
                     continue
                 v *= 1.0 + 0.08 * (rng.random() - 0.5)
                 _add(drums, sample(step_time(bar, step)), sounds[part], lv[part] * v)
-        # A fill on the last bar of every four: ghost snares on the final off 16ths.
+        # A fill on the last bar of every four: ghost snares on two off-beat 8ths. (Not on
+        # the 16th right before the downbeat: its noise tail would mask the kick's onset.)
         if bar % 4 == 3 and st.meter == 4:
-            for step in (13, 15):
+            for step in (10, 14):
                 _add(drums, sample(step_time(bar, step)), sounds["snare"],
                      lv["snare"] * 0.3 * (0.8 + 0.4 * rng.random()))
         root = key + prog[bar % len(prog)]
