@@ -17,6 +17,7 @@ import sys
 _COMMAND_MODULES = [
     "rdkit_dance.synth",
     "rdkit_dance.audio",
+    "rdkit_dance.metrics",
 ]
 
 
