@@ -297,6 +297,14 @@ class TransitionGraph:
         self._renormalise(a)
         self._touch()
 
+    def _restore_edge(self, a: KeyMotion, b: KeyMotion, data: Mapping) -> None:
+        """Put back an edge removed by :meth:`prune_edge` (the editor's undo)."""
+        self.g.add_edge(a, b, **{k: (dict(v) if isinstance(v, dict) else
+                                     list(v) if isinstance(v, list) else v)
+                                 for k, v in data.items()})
+        self._renormalise(a)
+        self._touch()
+
     def reweight_edge(self, a: Any, b: Any, weight: float) -> None:
         """Set the weight of a -> b (a positive number; counts stay as observed) and
         renormalise a's out-edges. Use :meth:`prune_edge` to remove an edge."""
@@ -1014,7 +1022,7 @@ def _node_labels(graph: TransitionGraph, genre: str, true_poses: Mapping[str, Se
             else:
                 j = k
             if 0 <= j < len(seq):
-                votes[int(seq[j])] += 1
+                votes[seq[j]] += 1
         if votes:
             lab = _majority(votes)
             labels[n] = lab
@@ -1030,18 +1038,18 @@ def _recover_level(graph: TransitionGraph, true_poses, generator, true_beats, cl
         if genre not in graph.genres:
             continue
         T = np.asarray(T, dtype=np.float64)
-        pos = {int(p): i for i, p in enumerate(poses)}
+        pos = {p: i for i, p in enumerate(poses)}
         labels, agree, total = _node_labels(graph, genre, true_poses, true_beats, clip_genre)
+        # Collapse onto key poses: C holds the walk's weights (edits included), counts the
+        # observed transitions (for the min_count edge threshold).
         C = np.zeros_like(T)
-        for a, b, d in graph.g.edges(data=True):
-            w = graph._edge_weight(d, genre)
-            if w > 0 and a in labels and b in labels and labels[a] in pos and labels[b] in pos:
-                C[pos[labels[a]], pos[labels[b]]] += w
         counts = np.zeros_like(T)
         for a, b, d in graph.g.edges(data=True):
             gc = d["genres"].get(genre, 0)
-            if gc and a in labels and b in labels and labels[a] in pos and labels[b] in pos:
-                counts[pos[labels[a]], pos[labels[b]]] += gc
+            la, lb = labels.get(a), labels.get(b)
+            if gc and la in pos and lb in pos:
+                C[pos[la], pos[lb]] += graph._edge_weight(d, genre)
+                counts[pos[la], pos[lb]] += gc
         rows = C.sum(1) > 0
         P = np.divide(C, C.sum(1, keepdims=True), out=np.zeros_like(C), where=C.sum(1,
                       keepdims=True) > 0)
@@ -1087,10 +1095,10 @@ def recovery_from_arrays(graph: TransitionGraph, true_poses: Mapping[str, Sequen
     Parameters
     ----------
     graph : TransitionGraph
-    true_poses : dict clip -> sequence of int
+    true_poses : dict clip -> sequence of labels (int or str)
         The true key pose at each beat of each clip.
     generator : dict genre -> (poses, T)
-        The key-pose ids of that style and its (K, K) transition matrix (rows sum to 1),
+        The key-pose labels of that style and its (K, K) transition matrix (rows sum to 1),
         ``T[i, j]`` = P(pose ``poses[j]`` next | pose ``poses[i]`` now).
     true_beat_frames : dict clip -> (K,) int, optional
         The true beat frames; when given, a node source is matched to the nearest true beat
