@@ -186,14 +186,15 @@ def _ref_calc_fid(kps_gen, kps_gt):
     import warnings
 
     from scipy import linalg
-    warnings.simplefilter("ignore", linalg.LinAlgWarning)  # (the reference prints instead)
     mu1, mu2 = np.mean(kps_gen, axis=0), np.mean(kps_gt, axis=0)
     sigma1, sigma2 = np.cov(kps_gen, rowvar=False), np.cov(kps_gt, rowvar=False)
     diff = mu1 - mu2
-    covmean = linalg.sqrtm(sigma1.dot(sigma2))  # (disp=False is deprecated in scipy >= 1.16)
-    if not np.isfinite(covmean).all():
-        offset = np.eye(sigma1.shape[0]) * 1e-5
-        covmean = linalg.sqrtm((sigma1 + offset).dot(sigma2 + offset))
+    with warnings.catch_warnings():  # (the reference prints a message instead)
+        warnings.simplefilter("ignore", linalg.LinAlgWarning)
+        covmean = linalg.sqrtm(sigma1.dot(sigma2))  # (disp=False: deprecated, scipy >= 1.16)
+        if not np.isfinite(covmean).all():
+            offset = np.eye(sigma1.shape[0]) * 1e-5
+            covmean = linalg.sqrtm((sigma1 + offset).dot(sigma2 + offset))
     if np.iscomplexobj(covmean):
         if not np.allclose(np.diagonal(covmean).imag, 0, atol=1e-3):
             covmean = covmean.real  # (inside the if, as published: may stay complex)
@@ -667,6 +668,38 @@ def test_cli_bad_input(tmp_path, monkeypatch, capsys):
         assert _cli(monkeypatch, ["evaluate", *args]) == 2
         err = capsys.readouterr().err.strip()
         assert msg in err and len(err.splitlines()) == 1, err
+
+
+def test_cli_music_beats_from_audio(tmp_path, monkeypatch, capsys):
+    """--music goes through rdkit_dance.audio.load_music (stubbed here: the test is about the
+    pairing of audio files with dances and the beat_times -> 60 fps frames conversion)."""
+    import sys
+    import types
+    pred = _write(tmp_path / "pred", _dances(2, 30, beats=False))
+    gt = _write(tmp_path / "gt", _dances(2, 0))
+    music = tmp_path / "music"
+    music.mkdir()
+    for name in ("a.wav", "b.ogg"):
+        (music / name).write_bytes(b"")
+    seen = []
+
+    def load_music(path):
+        seen.append(Path(path).name)
+        return types.SimpleNamespace(beat_times=np.arange(0.25, 2.5, 0.5))
+
+    monkeypatch.setitem(sys.modules, "rdkit_dance.audio",
+                        types.SimpleNamespace(load_music=load_music))
+    assert _cli(monkeypatch, ["evaluate", "--pred", str(pred), "--gt", str(gt), "--music",
+                              str(music), "--json", "--trials", "5"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert seen == ["a.wav", "b.ogg"]
+    want = np.mean([M.beat_align_score(d, np.arange(15, 150, 30))
+                    for d in _dances(2, 30, beats=False)])
+    _close(r["BAS"], want, rtol=1e-5)
+    monkeypatch.setitem(sys.modules, "rdkit_dance.audio", None)  # module missing
+    assert _cli(monkeypatch, ["evaluate", "--pred", str(pred), "--gt", str(gt), "--music",
+                              str(music)]) == 2
+    assert "load_music is not available" in capsys.readouterr().err
 
 
 # ==== optional: real SMPL motion (../shared) ====
