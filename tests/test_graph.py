@@ -432,3 +432,106 @@ def test_recovery_bad_input():
         recovery_from_arrays(g, poses, {"tango": ([0], np.eye(1))})
     with pytest.raises(GraphError, match="empty"):
         recovery_from_arrays(build_graph([]), poses, gen)
+
+
+# -- pictures and the walk editor (rdkit_dance.graph_view) ---------------------------------------
+def _stick(node):
+    """A fake thumbnail: the rest pose with the arms raised by the top code."""
+    from rdkit_dance.skeleton import REST_POSITIONS
+    j = REST_POSITIONS.copy()
+    j[18:24, 1] += 0.05 * node[0]
+    return j
+
+
+def test_draw_graph_and_strip(small):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection, PathCollection
+    from rdkit_dance.graph_view import draw_graph, draw_walk_strip, pose_segments
+    assert pose_segments(_stick(A)).shape == (23, 2, 2)
+    assert pose_segments(np.stack([_stick(A)] * 5)).shape == (23, 2, 2)
+    for layout in ("spring", "genre", "circular"):
+        ax = draw_graph(small, thumbnails=_stick, layout=layout, highlight=[A, B, C])
+        # one scatter of 7 nodes (size = count), one edge collection, 7 stick figures
+        scat = [c for c in ax.collections if isinstance(c, PathCollection)]
+        lines = [c for c in ax.collections if isinstance(c, LineCollection)]
+        assert len(scat) == 1 and scat[0].get_offsets().shape == (7, 2)
+        assert len(lines) == 1 + 7
+        plt.close(ax.figure)
+    ax = draw_graph(small, genre="pop", max_nodes=2)
+    assert ax.get_title() == "2 of 4 key motions (pop)"
+    plt.close(ax.figure)
+    ax = draw_walk_strip([_stick(n) for n in (A, B, C)], labels=["0", "1", "2"])
+    assert len(ax.collections) == 3
+    plt.close(ax.figure)
+    with pytest.raises(GraphError, match="empty"):
+        draw_graph(build_graph([]))
+    with pytest.raises(GraphError, match="layout"):
+        draw_graph(small, layout="spiral")
+
+
+def test_editor_step_undo_prune_reweight(small):
+    from rdkit_dance.graph_view import WalkEditor
+    g = small.copy()
+    ed = WalkEditor(g, thumbnails=_stick, genre="pop")
+    assert ed.candidates() == [(A, 1.0)]                       # pop dances start at A
+    ed.choose(A)
+    assert ed.candidates() == [(B, 0.75), (C, 0.25)]
+    ed.choose(C)
+    assert ed.current_edge == (A, C)
+    ed.reweight_current_edge(3.0)                              # A->B 3, A->C 3
+    assert g.g.edges[A, C]["prob"] == pytest.approx(0.5)
+    ed.undo()                                                  # the reweight
+    assert g.g.edges[A, C]["prob"] == pytest.approx(0.25)
+    ed.prune_current_edge()                                    # A -> C gone, back at A
+    assert ed.nodes == [A] and not g.g.has_edge(A, C)
+    assert ed.candidates() == [(B, 1.0)]
+    ed.undo()                                                  # the prune
+    assert g.g.has_edge(A, C) and ed.nodes == [A, C]
+    assert g.g.edges[A, B]["prob"] == pytest.approx(0.75)
+    ed.undo(); ed.undo()
+    assert ed.nodes == [] and not ed.undo()
+    ed.choose(D)                                               # not a candidate: a jump
+    assert ed.how == ["jump"]
+    with pytest.raises(GraphError, match="no current edge"):
+        ed.prune_current_edge()
+    with pytest.raises(GraphError, match="not a key motion"):
+        ed.choose((42, 42))
+
+
+def test_editor_rewalk_keeps_choices_and_is_seeded(small):
+    from rdkit_dance.graph_view import WalkEditor
+    ed = WalkEditor(small.copy(), genre="pop", n_beats=10)
+    ed.choose(A); ed.choose(B)
+    first = ed.rewalk(seed=4)
+    assert len(first) == 10 and first[:2] == [A, B]            # hand-picked beats pinned
+    assert ed.rewalk(seed=4) == first
+    ed.undo()
+    assert ed.nodes == first
+    ed.undo()
+    assert ed.nodes == [A, B]
+    assert ed.rewalk(seed=4, keep_choices=False) == walk(small, 10, seed=4, genre="pop",
+                                                         dead_end="restart").nodes
+
+
+def test_editor_widget_buttons(small):
+    pytest.importorskip("ipywidgets")
+    from rdkit_dance.graph_view import WalkEditor
+    ed = WalkEditor(small.copy(), thumbnails=_stick, genre="pop")
+    w = ed.widget
+    cands = ed._w_cands.children
+    assert len(cands) == 1                                     # start: A only
+    cands[0].children[1].click()                               # the button under the picture
+    assert ed.nodes == [A]
+    labels = [box.children[1].description for box in ed._w_cands.children]
+    assert labels == ["T1·B0  p=0.75", "T2·B0  p=0.25"]
+    ed._w_cands.children[1].children[1].click()                # choose C
+    assert ed.nodes == [A, C] and len(ed._w_strip.value) > 0
+    prune = w.children[3].children[1]
+    prune.click()
+    assert ed.nodes == [A] and "pruned" in ed.message
+    prune.click()                                              # no current edge: a message,
+    assert ed.message.startswith("⚠")                           # not an exception
+    w.children[4].children[2].click()                          # re-walk
+    assert len(ed.nodes) == ed.n_beats
