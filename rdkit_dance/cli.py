@@ -18,6 +18,7 @@ _COMMAND_MODULES = [
     "rdkit_dance.synth",
     "rdkit_dance.audio",
     "rdkit_dance.metrics",
+    "rdkit_dance.graph",
 ]
 
 

@@ -1321,3 +1321,102 @@ def recovery(graph: TransitionGraph, corpus: Any, min_count: int = 1) -> dict:
         raise GraphError(f"{corpus.root}: the manifest keeps no true key poses")
     return recovery_from_arrays(graph, poses, load_generator_graph(corpus), beats or None,
                                 {c.name: c.genre for c in corpus.clips}, min_count)
+
+
+# ------------------------------------------------------------------------------------------
+# Command line: rdkit-dance graph build | summary | walk | recovery
+# ------------------------------------------------------------------------------------------
+def _parse_pin(text: str) -> tuple[int, KeyMotion]:
+    try:
+        beat, code = text.split("=")
+        t, b = code.split(",")
+        return int(beat), (int(t), int(b))
+    except ValueError:
+        raise GraphError(f"--pin {text!r}: expected BEAT=TOP,BOTTOM, e.g. 8=12,301") from None
+
+
+def _cmd_build(args: Any) -> int:
+    tok = None
+    codes = None
+    if args.tokenizer == "oracle":
+        codes = oracle_codes(args.data)
+    elif args.tokenizer:
+        from .vqvae import Tokenizer
+        tok = Tokenizer.load(args.tokenizer)
+    g = build_graph_from_corpus(args.data, tok, beats=args.beats,
+                                split=None if args.split == "all" else args.split, codes=codes)
+    if args.tokenizer and args.tokenizer != "oracle":
+        g.meta["tokenizer"] = str(args.tokenizer)
+    path = g.save(args.out)
+    s = g.summary()
+    print(f"{path}: {s['nodes']} key motions, {s['edges']} edges, {s['sinks']} sinks, "
+          f"genres {', '.join(s['genres'])}")
+    return 0
+
+
+def _cmd_summary(args: Any) -> int:
+    s = TransitionGraph.load(args.graph).summary()
+    print(json.dumps(s, indent=1))
+    return 0
+
+
+def _cmd_walk(args: Any) -> int:
+    g = TransitionGraph.load(args.graph)
+    pins = dict(_parse_pin(p) for p in args.pin or [])
+    w = walk(g, args.beats, seed=args.seed, temperature=args.temperature, genre=args.genre,
+             no_repeat=not args.allow_repeats, pinned=pins, dead_end="restart")
+    if args.json:
+        print(json.dumps({"nodes": [list(n) for n in w.nodes],
+                          "log": [{"beat": s.beat, "how": s.how, "note": s.note}
+                                  for s in w.log]}, indent=1))
+    else:
+        for s in w.log:
+            print(f"{s.beat:4d}  T{s.node[0]:<4d} B{s.node[1]:<4d} {s.how}"
+                  + (f"  ({s.note})" if s.note else ""))
+    return 0
+
+
+def _cmd_recovery(args: Any) -> int:
+    r = recovery(TransitionGraph.load(args.graph), args.data)
+    for level, rr in (("top+bottom", r), ("top only", r["top_only"])):
+        print(f"{level}: {rr['nodes']} nodes")
+        for genre, s in rr["styles"].items():
+            print(f"  {genre:10s} precision {s['edge_precision']:.2f}  recall "
+                  f"{s['edge_recall']:.2f}  TV {s['tv_distance']:.3f}  purity "
+                  f"{s['purity']:.2f}  nodes/pose {s['nodes_per_pose']:.1f}")
+    return 0
+
+
+def register_cli(subparsers: Any) -> None:
+    """Add ``rdkit-dance graph build | summary | walk | recovery``."""
+    p = subparsers.add_parser("graph", help="build, inspect and walk the key-motion "
+                              "transition graph", description="The key-motion transition "
+                              "graph of paper section 2.2.")
+    sub = p.add_subparsers(dest="graph_command", metavar="ACTION", required=True)
+    b = sub.add_parser("build", help="build a graph from a corpus folder")
+    b.add_argument("--data", required=True, help="corpus folder (with corpus.json)")
+    b.add_argument("--tokenizer", help="tokenizer folder, or 'oracle' (true key poses, sample "
+                   "corpus only); default: codes stored in the dance files")
+    b.add_argument("--beats", choices=("true", "dance", "librosa"), default="true")
+    b.add_argument("--split", default="train", help="train, val, test or all")
+    b.add_argument("--out", required=True, help="graph file (.json, or .graphml to export)")
+    b.set_defaults(func=_cmd_build)
+    s = sub.add_parser("summary", help="print a graph's statistics")
+    s.add_argument("graph")
+    s.set_defaults(func=_cmd_summary)
+    w = sub.add_parser("walk", help="random-walk a graph and print the key motions")
+    w.add_argument("graph")
+    w.add_argument("--beats", type=int, required=True, help="number of key motions")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--temperature", type=float, default=1.0)
+    w.add_argument("--genre")
+    w.add_argument("--pin", action="append", metavar="BEAT=TOP,BOTTOM",
+                   help="pin a key motion to a beat (repeatable)")
+    w.add_argument("--allow-repeats", action="store_true")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=_cmd_walk)
+    r = sub.add_parser("recovery", help="compare a graph of the sample corpus with the "
+                       "generator's key-pose chain")
+    r.add_argument("graph")
+    r.add_argument("--data", required=True, help="the sample corpus folder")
+    r.set_defaults(func=_cmd_recovery)
