@@ -535,3 +535,71 @@ def test_editor_widget_buttons(small):
     assert ed.message.startswith("⚠")                           # not an exception
     w.children[4].children[2].click()                          # re-walk
     assert len(ed.nodes) == ed.n_beats
+
+
+# -- from a corpus folder, and the command line --------------------------------------------------
+def _write_corpus(root, seqs):
+    """A corpus folder of dances whose files carry codes and beats making key motions
+    ``seqs[name]`` (and random joints: the graph never looks at them)."""
+    from rdkit_dance import Clip, Dance
+    from rdkit_dance.datasets import write_corpus
+    rng = np.random.default_rng(0)
+    clips = []
+    for name, (genre, seq) in seqs.items():
+        c = clip(name, genre, seq)
+        T = 16 * len(seq)
+        d = Dance(joints=rng.normal(size=(T, 24, 3)).astype(np.float32),
+                  beat_frames=c.beat_frames, top_codes=c.top_codes,
+                  bottom_codes=c.bottom_codes, genre=genre, name=name)
+        path = d.save(root / f"{name}.npz")
+        clips.append(Clip(name, path, None, genre, "test" if name.startswith("t") else "train",
+                          {"beat_times": (c.beat_frames / 60.0).tolist()}))
+    write_corpus(root, clips)
+    return root
+
+
+def test_build_graph_from_corpus(tmp_path):
+    from rdkit_dance.graph import build_graph_from_corpus
+    seqs = {"a": ("pop", [A, B, C, A]), "b": ("waltz", [B, D, B]), "t1": ("pop", [E, E])}
+    _write_corpus(tmp_path, seqs)
+    g = build_graph_from_corpus(tmp_path)                      # codes from the dance files
+    ref = build_graph([clip(n, gen, s) for n, (gen, s) in seqs.items() if n != "t1"])
+    assert g.to_dict()["nodes"] == ref.to_dict()["nodes"]
+    assert g.to_dict()["edges"] == ref.to_dict()["edges"]
+    assert g.meta["beats"] == "true" and g.meta["split"] == "train"
+    assert E in build_graph_from_corpus(tmp_path, split=None, beats="dance")
+
+    class ShiftTokenizer:            # a stand-in with the Tokenizer.encode contract
+        def encode(self, joints):
+            T = len(joints)
+            return np.full(-(-T // 16), 7), np.arange(-(-T // 4)) % 3
+
+    g = build_graph_from_corpus(tmp_path, ShiftTokenizer())
+    assert all(n[0] == 7 for n in g.nodes) and g.meta["codes"] == "ShiftTokenizer"
+    with pytest.raises(GraphError, match="no clips in split 'val'"):
+        build_graph_from_corpus(tmp_path, split="val")
+    with pytest.raises(GraphError, match="beats must be"):
+        build_graph_from_corpus(tmp_path, beats="guess")
+
+
+def test_cli_build_summary_walk(tmp_path, capsys):
+    import argparse
+    from rdkit_dance import graph as graph_mod
+    _write_corpus(tmp_path, {"a": ("pop", [A, B, C, A, B]), "b": ("pop", [A, C, A])})
+    parser = argparse.ArgumentParser()
+    graph_mod.register_cli(parser.add_subparsers())
+
+    def run(*argv):
+        args = parser.parse_args(list(argv))
+        return args.func(args)
+
+    out = tmp_path / "g.json"
+    assert run("graph", "build", "--data", str(tmp_path), "--out", str(out)) == 0
+    assert "3 key motions" in capsys.readouterr().out
+    assert run("graph", "summary", str(out)) == 0
+    assert json.loads(capsys.readouterr().out)["edges"] == 4
+    assert run("graph", "walk", str(out), "--beats", "6", "--pin", "3=2,0", "--json") == 0
+    w = json.loads(capsys.readouterr().out)
+    assert len(w["nodes"]) == 6 and w["nodes"][3] == [2, 0]
+    with pytest.raises(GraphError, match="BEAT=TOP,BOTTOM"):
+        run("graph", "walk", str(out), "--beats", "6", "--pin", "3:2,0")
