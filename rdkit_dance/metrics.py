@@ -40,7 +40,7 @@ from .skeleton import FPS, JOINT_NAMES, NUM_JOINTS
 
 __all__ = ["kinetic_features", "geometric_features", "fid", "diversity", "normalize",
            "motion_beats", "beat_align_score", "beat_align_chance", "pfc", "evaluate",
-           "format_table", "MetricsError", "KINETIC_DIM", "GEOMETRIC_DIM"]
+           "format_table", "MetricsError", "MetricsWarning", "KINETIC_DIM", "GEOMETRIC_DIM"]
 
 KINETIC_DIM = 3 * NUM_JOINTS  # 72
 GEOMETRIC_DIM = 32
@@ -48,6 +48,10 @@ GEOMETRIC_DIM = 32
 
 class MetricsError(ValueError):
     """Inputs a metric cannot be computed on (too few sequences, no beats, mismatched sizes)."""
+
+
+class MetricsWarning(UserWarning):
+    """A metric was computed as the reference does, but its value is unlikely to mean much."""
 
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}
@@ -305,9 +309,21 @@ def normalize(feats: np.ndarray, ref_feats: np.ndarray) -> tuple[np.ndarray, np.
     -------
     (feats_normalised, ref_normalised) : tuple of np.ndarray, shapes as given
     """
+    import warnings
     ref = np.asarray(ref_feats, dtype=np.float64)
     mean, std = ref.mean(axis=0), ref.std(axis=0)
-    return ((np.asarray(feats, dtype=np.float64) - mean) / (std + 1e-10),
+    feats = np.asarray(feats, dtype=np.float64)
+    # Features constant over the ground truth get divided by 1e-10 (as in Bailando): harmless
+    # where the generated dances have the same value, dominant wherever they differ.
+    constant = std < 1e-12
+    blown = np.flatnonzero(constant & np.any(np.abs(feats - mean) > 1e-12, axis=0))
+    if len(blown):
+        warnings.warn(f"{len(blown)} of {ref.shape[1]} features are constant over the "
+                      f"ground truth but not over the dances compared (indices "
+                      f"{blown[:8].tolist()}{' ...' if len(blown) > 8 else ''}); like "
+                      "Bailando they are divided by 1e-10, so they dominate FID and Dist. Use "
+                      "more or more varied ground-truth dances.", MetricsWarning, stacklevel=3)
+    return ((feats - mean) / (std + 1e-10),
             (ref - mean) / (std + 1e-10))
 
 
@@ -678,16 +694,18 @@ def format_table(result: dict[str, Any]) -> str:
     def cell(v: Any, col: str) -> str:
         if v is None:
             return "-"
+        if abs(v) >= 1e6:
+            return f"{v:.3g}"
         return f"{v:.3f}" if col.startswith("BAS") else f"{v:.2f}"
 
     rows = [("pred", result), ("gt", result.get("gt", {}))]
-    name_w = max(len("pred"), len("gt"))
-    widths = [max(len(c), 8) for c in _COLUMNS]
+    cells = [[cell(r.get(c), c) for c in _COLUMNS] for _, r in rows]
+    widths = [max([len(c), 8] + [len(row[k]) for row in cells]) for k, c in enumerate(_COLUMNS)]
+    name_w = max(len(label) for label, _ in rows)
     lines = [" " * name_w + "  " + "  ".join(c.rjust(w) for c, w in zip(_COLUMNS, widths))]
-    for label, r in rows:
-        cells = [cell(r.get(c), c) for c in _COLUMNS]
+    for (label, _), row in zip(rows, cells):
         lines.append(label.ljust(name_w) + "  " + "  ".join(x.rjust(w)
-                                                            for x, w in zip(cells, widths)))
+                                                            for x, w in zip(row, widths)))
     lines.append(f"({result['n_pred']} generated, {result['n_gt']} ground-truth dances; "
                  f"{'corrected' if result.get('corrected') else 'reference'} features; "
                  "FID/Dist in GT-std units, BAS in [0, 1], PFC x 1e4 at 30 fps)")
@@ -742,8 +760,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             raise MetricsError(f"--music: {len(music)} audio files for {len(pred)} generated "
                                "dances (give one per dance, in the same order)")
         beats = [_beats_from_audio(m) for m in music]
-    result = evaluate(pred, gt, music_beats=beats, corrected=args.corrected,
-                      n_trials=args.trials, seed=args.seed)
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MetricsWarning)
+        result = evaluate(pred, gt, music_beats=beats, corrected=args.corrected,
+                          n_trials=args.trials, seed=args.seed)
+    for w in caught:  # anything but our own warnings is shown as Python would
+        if not issubclass(w.category, MetricsWarning):
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    for msg in dict.fromkeys(str(w.message) for w in caught
+                             if issubclass(w.category, MetricsWarning)):
+        print(f"rdkit-dance evaluate: warning: {msg}", file=sys.stderr)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -273,8 +273,10 @@ def _dancer(T=150, seed=0, speed=1.0, start=(0.3, 0.0, -0.2)):
         for ax in range(3):
             f = rng.uniform(0.3, 2.0) * speed
             poses[:, k, ax] = rng.uniform(0.1, 0.6) * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-    trans = np.stack([0.4 * np.sin(0.7 * speed * t), 0.05 * np.sin(3 * speed * t),
-                      0.3 * np.cos(0.5 * speed * t)], 1) + np.asarray(start)
+    a, ph = rng.uniform(0.5, 1.5, 3), rng.uniform(0, 6, 3)
+    trans = np.stack([0.4 * a[0] * np.sin(0.7 * speed * t + ph[0]),
+                      0.05 * a[1] * np.sin(3 * speed * t + ph[1]),
+                      0.3 * a[2] * np.cos(0.5 * speed * t + ph[2])], 1) + np.asarray(start)
     return forward_kinematics(poses, trans).astype(np.float64)
 
 
@@ -421,6 +423,16 @@ def test_frechet_one_dimensional_known_answer():
     va, vb = a.var(ddof=1), b.var(ddof=1)
     want = (a.mean() - b.mean()) ** 2 + va + vb - 2 * math.sqrt(va * vb)
     _close(M.frechet_distance(a, b), want)
+
+
+def test_constant_ground_truth_features_warn():
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(10, 4))
+    gt[:, 2] = 0.5  # the same in every ground-truth dance
+    pred = rng.normal(size=(8, 4))
+    with pytest.warns(M.MetricsWarning, match=r"1 of 4 features are constant .*\(indices \[2\]"):
+        value = M.fid(pred, gt)
+    assert value > 1e15  # as in Bailando: (x - 0.5) / 1e-10 dominates
 
 
 def test_diversity_known_answers():
@@ -577,6 +589,12 @@ def _dances(n, seed0, speed=1.0, beats=True):
     return out
 
 
+# Small sets of test dances: some geometric relation fires in a generated dance but in no
+# ground-truth one, which rightly warns (MetricsWarning); not what these tests are about.
+_SMALL_SETS = pytest.mark.filterwarnings("ignore::rdkit_dance.metrics.MetricsWarning")
+
+
+@_SMALL_SETS
 def test_evaluate_values_and_keys():
     gt = _dances(5, 0)
     pred = _dances(4, 50, speed=2.0)
@@ -597,6 +615,7 @@ def test_evaluate_values_and_keys():
     json.dumps(r)  # plain numbers only
 
 
+@_SMALL_SETS
 def test_evaluate_beats_and_inputs():
     gt = _dances(3, 0, beats=False)
     pred = _dances(3, 10, beats=False)
@@ -632,6 +651,7 @@ def _write(folder: Path, dances):
     return folder
 
 
+@_SMALL_SETS
 def test_cli_table_and_json(tmp_path, monkeypatch, capsys):
     pred = _write(tmp_path / "pred", _dances(3, 20, speed=2.0))
     gt = _write(tmp_path / "gt", _dances(4, 0))
@@ -648,6 +668,19 @@ def test_cli_table_and_json(tmp_path, monkeypatch, capsys):
     _close(r["FID_k"], M.evaluate(_dances(3, 20, speed=2.0), _dances(4, 0),
                                   n_trials=5)["FID_k"], rtol=1e-5)
     assert r["n_pred"] == 3 and r["n_gt"] == 4
+
+
+def test_cli_warns_in_one_line(tmp_path, monkeypatch, capsys):
+    pred = _write(tmp_path / "pred", _dances(2, 20))
+    gt_dances = _dances(2, 0)
+    for d in gt_dances:
+        d.joints[:] = gt_dances[0].joints  # identical ground truth: every feature constant
+    gt = _write(tmp_path / "gt", gt_dances)
+    assert _cli(monkeypatch, ["evaluate", "--pred", str(pred), "--gt", str(gt),
+                              "--trials", "2"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err and all(line.startswith("rdkit-dance evaluate: warning: ") for line in err)
+    assert "constant over the ground truth" in err[0]
 
 
 def test_cli_bad_input(tmp_path, monkeypatch, capsys):
