@@ -115,11 +115,11 @@ STYLES: dict[str, MusicStyle] = {
     # Breakbeat / boom-bap for breaking: swung 16ths, syncopated kick, hard backbeat.
     "breaking": MusicStyle(
         name="breaking", meter=4, tempo_range=(95.0, 125.0), swing=0.22,
-        kick="X.....o.X.......",
+        kick="X.......X.o.....",
         snare="....X.......X...",
         hat="X.o.X.o.X.o.X.o.",
         open_hat="................",
-        bass=((0, 0, 3), (6, 0, 2), (8, 7, 3), (12, 10, 2), (14, 12, 2)),
+        bass=((0, 0, 3), (4, 0, 2), (8, 7, 2), (10, 10, 2), (12, 12, 2)),
         chords=((0, 2), (8, 2)),
         progressions=((0, 0, 3, 5), (0, 5, 3, 3), (0, 0, 8, 7)),
         quality="min7", bass_wave="saw", bass_cutoff=700.0, chord_cutoff=1800.0,
@@ -141,12 +141,11 @@ STYLES: dict[str, MusicStyle] = {
     # Funk for popping: straight, tight 16ths, punchy snare, staccato bass and stabs.
     "popping": MusicStyle(
         name="popping", meter=4, tempo_range=(92.0, 118.0), swing=0.0,
-        kick="X.....o.X..o....",
+        kick="X.......X..o....",
         snare="....X.......X...",
         hat="XoooXoooXoooXooo",
         open_hat="..............o.",
-        bass=((0, 0, 1.5), (3, 12, 1), (4, 10, 1), (8, 0, 1.5), (10, 3, 1), (12, 5, 1),
-              (14, 7, 1)),
+        bass=((0, 0, 1.5), (4, 12, 1), (8, 0, 1.5), (11, 3, 1), (12, 5, 1)),
         chords=((0, 1), (4, 1), (8, 1), (12, 1)),
         progressions=((0, 0, 5, 5), (0, 3, 5, 3), (0, 10, 8, 7)),
         quality="min7", bass_wave="saw", bass_cutoff=1200.0, chord_cutoff=2800.0,
