@@ -1071,7 +1071,9 @@ def _recover_level(graph: TransitionGraph, true_poses, generator, true_beats, cl
             "nodes_per_pose": (sum(per_pose.values()) / len(per_pose)) if per_pose else 0.0,
             "max_nodes_per_pose": max(per_pose.values()) if per_pose else 0,
             "poses_found": len(per_pose),
+            "poses": list(poses),
             "learned_matrix": P.tolist(),
+            "true_matrix": T.tolist(),
         }
     keys = ("edge_precision", "edge_recall", "tv_distance", "mean_abs_diff", "purity",
             "nodes_per_pose", "rows_covered")
@@ -1117,7 +1119,8 @@ def recovery_from_arrays(graph: TransitionGraph, true_poses: Mapping[str, Sequen
         next-pose distributions), ``mean_abs_diff`` (mean |P - T| over those rows),
         ``rows_covered``, ``purity`` (share of node sources that agree with the node's label),
         ``nodes_per_pose`` (learned nodes per true key pose: above 1 the tokenizer splits a
-        pose into several key motions), ``learned_matrix``.
+        pose into several key motions), ``poses``, ``learned_matrix`` and ``true_matrix``
+        (rows and columns in ``poses`` order).
     """
     if len(graph) == 0:
         raise GraphError("recovery: the graph is empty")
@@ -1171,6 +1174,23 @@ def true_key_poses(clip: Any) -> list[int] | None:
         if clip.extra.get(k) is not None:
             return [int(p) for p in clip.extra[k]]
     return None
+
+
+def _clip_truth(clip: Any, dance: Any = None) -> tuple[list | None, np.ndarray | None]:
+    """(true key pose per beat, true beat frames) from the manifest, else the dance file's
+    ``meta['key_pose_sequence']`` and ``beat_frames`` (the sample corpus writes both)."""
+    poses, beats = true_key_poses(clip), true_beat_frames(clip)
+    if poses is None or beats is None:
+        if dance is None:
+            try:
+                dance = clip.load_dance(fps=60.0)
+            except (OSError, ValueError):
+                return poses, beats
+        if poses is None and dance.meta.get("key_pose_sequence") is not None:
+            poses = list(dance.meta["key_pose_sequence"])
+        if beats is None and dance.beat_frames is not None:
+            beats = np.asarray(dance.beat_frames, dtype=np.int64)
+    return poses, beats
 
 
 def _clip_beats(clip: Any, dance: Any, beats: str) -> np.ndarray:
@@ -1263,7 +1283,7 @@ def oracle_codes(corpus: Any) -> Callable[[Any, Any], tuple[np.ndarray, np.ndarr
     gindex = {g: i for i, g in enumerate(corpus.genres)}
 
     def codes(clip: Any, dance: Any) -> tuple[np.ndarray, np.ndarray]:
-        poses, beats = true_key_poses(clip), true_beat_frames(clip, dance.fps)
+        poses, beats = _clip_truth(clip, dance)
         if poses is None or beats is None:
             raise GraphError(f"clip {clip.name!r}: the manifest has no true key poses/beats "
                              "(oracle codes need the sample corpus)")
@@ -1312,7 +1332,7 @@ def recovery(graph: TransitionGraph, corpus: Any, min_count: int = 1) -> dict:
     corpus = _as_corpus(corpus)
     poses, beats = {}, {}
     for clip in corpus.clips:
-        p, b = true_key_poses(clip), true_beat_frames(clip)
+        p, b = _clip_truth(clip)
         if p is not None:
             poses[clip.name] = p
             if b is not None:

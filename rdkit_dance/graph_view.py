@@ -26,8 +26,8 @@ import numpy as np
 from .graph import GraphError, KeyMotion, TransitionGraph, _majority, walk
 from .skeleton import PARENTS
 
-__all__ = ["pose_segments", "draw_pose", "draw_graph", "draw_walk_strip", "graph_layout",
-           "genre_colors", "tokenizer_thumbnails", "source_thumbnails", "WalkEditor"]
+__all__ = ["pose_segments", "draw_pose", "draw_graph", "draw_walk_strip", "draw_recovery",
+           "graph_layout", "genre_colors", "tokenizer_thumbnails", "source_thumbnails", "WalkEditor"]
 
 Thumbnails = Callable[[KeyMotion], np.ndarray]
 
@@ -299,6 +299,33 @@ def draw_walk_strip(poses: Sequence[Any], ax: Any = None, labels: Sequence[str] 
     ax.set_aspect("equal")
     ax.axis("off")
     return ax
+
+
+def draw_recovery(result: Mapping, genre: str, axes: Any = None,
+                  pose_names: Sequence[str] | None = None) -> Any:
+    """The learned transition matrix (collapsed onto true key poses) beside the generator's,
+    for one style of a :func:`rdkit_dance.graph.recovery` result.
+
+    Returns the two Axes.
+    """
+    import matplotlib.pyplot as plt
+    styles = result["styles"]
+    if genre not in styles:
+        raise GraphError(f"no recovery figures for genre {genre!r}; have {sorted(styles)}")
+    s = styles[genre]
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(9, 4.2))
+    names = list(pose_names) if pose_names is not None else [str(p) for p in s["poses"]]
+    for ax, key, title in ((axes[0], "learned_matrix", "learned (collapsed)"),
+                           (axes[1], "true_matrix", "generator")):
+        im = ax.imshow(np.asarray(s[key]), vmin=0, vmax=1, cmap="viridis")
+        ax.set_title(f"{genre}: {title}", fontsize=9)
+        ax.set_xticks(range(len(names)), names, rotation=90, fontsize=7)
+        ax.set_yticks(range(len(names)), names, fontsize=7)
+        ax.set_xlabel("next key pose", fontsize=8)
+    axes[0].set_ylabel("key pose", fontsize=8)
+    axes[0].figure.colorbar(im, ax=list(axes), shrink=0.8, label="P(next | now)")
+    return axes
 
 
 # ------------------------------------------------------------------------------------------

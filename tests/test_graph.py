@@ -407,6 +407,16 @@ def test_recovery_with_fake_tokenizer():
         assert s["purity"] == 1.0
         assert s["nodes_per_pose"] == pytest.approx(2.0)   # two bottom codes per pose
         assert s["tv_distance"] < 0.15                       # sampling noise of ~200 beats
+    assert np.allclose(np.asarray(r["styles"]["house"]["true_matrix"]), gen["house"][1])
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rdkit_dance.graph_view import draw_recovery
+    axes = draw_recovery(r, "waltz")
+    assert axes[0].images[0].get_array().shape == (5, 5)
+    plt.close(axes[0].figure)
+    with pytest.raises(GraphError, match="no recovery figures"):
+        draw_recovery(r, "tango")
     # Top codes alone identify the poses here: one node per pose.
     assert r["top_only"]["styles"]["house"]["nodes_per_pose"] == 1.0
     assert r["top_only"]["mean"]["edge_recall"] == 1.0
