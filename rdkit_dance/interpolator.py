@@ -43,7 +43,6 @@ import argparse
 import dataclasses
 import json
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -57,8 +56,9 @@ from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
 __all__ = ["InterpolatorConfig", "PoseInterpolator", "InterpolatorError", "end_weight",
            "span_loss", "joint_attention_mask", "decode_spans", "plan_top_keys",
-           "interpolate_dance", "load_interpolators", "train_interpolator", "spans_from_codes",
-           "TOP_RATE", "BOTTOM_RATE", "register_train_cli"]
+           "interpolate_dance", "load_interpolators", "train_interpolator", "train_on_codes",
+           "spans_from_codes", "CodedClip", "code_corpus", "clip_beat_frames", "evaluate_spans",
+           "KVCache", "TOP_RATE", "BOTTOM_RATE", "register_train_cli"]
 
 #: Motion frames per top code and per bottom code at 60 fps (SPEC 3: 3.75 Hz and 15 Hz).
 TOP_RATE = 16
@@ -67,8 +67,6 @@ BOTTOM_RATE = 4
 RATIO = TOP_RATE // BOTTOM_RATE
 
 CHECKPOINT_KIND = "interpolator"
-TRAIN_KIND = "interpolator_train"
-STATE_FILE = "interpolator_train.pt"
 METRICS_FILE = "metrics.json"
 
 # Roles of the tokens (a learned embedding each).
@@ -403,7 +401,7 @@ class PoseInterpolator(nn.Module):
     # -- full recomputation (training) -------------------------------------------------------
     def forward(self, tokens: torch.Tensor, n_codes: torch.Tensor, style: torch.Tensor | None = None,
                 top: torch.Tensor | None = None, top_len: torch.Tensor | None = None,
-                offset: torch.Tensor | None = None) -> torch.Tensor:
+                offset: torch.Tensor | None = None, return_prefix: bool = False) -> Any:
         """Logits for every B position, recomputing everything (teacher forcing).
 
         Parameters
@@ -417,6 +415,10 @@ class PoseInterpolator(nn.Module):
             The span's top codes (bottom model), right-padded; ``top_len`` (B,) real counts.
         offset : torch.Tensor [shape=(B,)], long, optional
             Bottom model: ``start_code % 4``, where the span starts inside its first top slot.
+
+        return_prefix : bool
+            Also return the final hidden states of the S/T tokens (B, P, C) (to check that
+            they never depend on B).
 
         Returns
         -------
@@ -437,7 +439,8 @@ class PoseInterpolator(nn.Module):
         x = self.drop(x)
         for block in self.blocks:
             x, _ = block(x, allowed)
-        return self.head(self.ln_f(x[:, P:]))
+        logits = self.head(self.ln_f(x[:, P:]))
+        return (logits, x[:, :P]) if return_prefix else logits
 
     # -- cached decoding ---------------------------------------------------------------------
     def init_cache(self, batch: int, style: torch.Tensor | None = None,
@@ -641,7 +644,7 @@ def decode_spans(model: PoseInterpolator, starts: Sequence[int], ends: Sequence[
         if st.shape != (n_spans, cfg.style_dim) or not np.all(np.isfinite(st)):
             raise InterpolatorError(f"style must be finite with shape ({cfg.style_dim},) or "
                                     f"({n_spans}, {cfg.style_dim}), got {np.shape(style)}")
-        style_t = torch.from_numpy(np.ascontiguousarray(st))
+        style_t = torch.from_numpy(np.array(st, dtype=np.float32))
     offsets_a = np.zeros(n_spans, dtype=np.int64) if offsets is None else np.asarray(offsets, np.int64)
     if cfg.level == "bottom" and (offsets_a.shape != (n_spans,) or (offsets_a < 0).any()
                                   or (offsets_a >= RATIO).any()):
@@ -978,8 +981,13 @@ class _SpanBatchSource:
                 src.style[i] = st
         return src
 
-    def batch(self, idx: np.ndarray, model: PoseInterpolator) -> dict[str, torch.Tensor]:
-        """Teacher-forcing inputs ``[p_start, p_end, m_0 .. m_{N-2}]`` and targets ``m_0..``."""
+    def batch(self, idx: np.ndarray, config: InterpolatorConfig) -> dict[str, torch.Tensor]:
+        """A flat dict of tensors (first dimension the batch) for :class:`_SpanLoss`.
+
+        ``tokens`` are the teacher-forcing inputs ``[p_start, p_end, m_0 .. m_{N-2}]``,
+        ``targets`` the codes ``m_0 .. m_{N-1}`` (-1 past N).
+        """
+        idx = np.asarray(idx)
         n = self.n[idx]
         L = int(n.max())
         codes = self.codes[idx, :L]
@@ -987,21 +995,46 @@ class _SpanBatchSource:
         tokens[:, 0] = codes[:, 0]
         tokens[:, 1] = codes[np.arange(len(idx)), n - 1]
         tokens[:, 2:] = np.maximum(codes[:, :L - 1], 0)
-        cfg = model.config
-        out = {"tokens": torch.from_numpy(tokens), "targets": torch.from_numpy(codes),
-               "n_codes": torch.from_numpy(n)}
-        kw: dict[str, torch.Tensor | None] = {"style": None, "top": None, "top_len": None,
-                                              "offset": None}
-        if cfg.use_style:
-            kw["style"] = torch.from_numpy(self.style[idx]).to(model.head.weight.dtype)
-        if cfg.level == "bottom":
-            tl = self.top_len[idx]
-            kw["offset"] = torch.from_numpy(self.offset[idx])
-            if cfg.uses_top:
-                kw["top"] = torch.from_numpy(self.top[idx, :int(tl.max())])
-                kw["top_len"] = torch.from_numpy(tl)
-        out["kwargs"] = kw
-        return out
+        tl = self.top_len[idx]
+        return {"tokens": torch.from_numpy(tokens), "targets": torch.from_numpy(codes),
+                "n_codes": torch.from_numpy(n), "style": torch.from_numpy(self.style[idx]),
+                "top": torch.from_numpy(self.top[idx, :int(tl.max())]),
+                "top_len": torch.from_numpy(tl), "offset": torch.from_numpy(self.offset[idx])}
+
+    def batcher(self, config: InterpolatorConfig, seed: int, stage_id: int):
+        """``batch(step)``: ``batch_size`` spans drawn from a generator seeded by
+        ``(seed, stage, step)``, so a batch never depends on what ran before (resume)."""
+        def batch(step: int) -> dict[str, torch.Tensor]:
+            rng = np.random.default_rng([seed, stage_id, step])
+            return self.batch(rng.integers(len(self), size=config.batch_size), config)
+        return batch
+
+
+def _model_inputs(model: PoseInterpolator, b: dict[str, torch.Tensor]) -> dict[str, Any]:
+    """Keyword arguments of :meth:`PoseInterpolator.forward` from a flat batch."""
+    cfg = model.config
+    return {"style": b["style"] if cfg.use_style else None,
+            "top": b["top"] if cfg.uses_top else None,
+            "top_len": b["top_len"] if cfg.uses_top else None,
+            "offset": b["offset"] if cfg.level == "bottom" else None}
+
+
+class _SpanLoss(nn.Module):
+    """One level's training loss as a module (what :func:`rdkit_dance.train.fit` steps)."""
+
+    def __init__(self, model: PoseInterpolator) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        logits = self.model(b["tokens"], b["n_codes"], **_model_inputs(self.model, b))[:, 1:]
+        loss = span_loss(logits, b["targets"], b["n_codes"], self.model.config.alpha)
+        with torch.no_grad():
+            inner = torch.from_numpy(_position_groups(b["n_codes"].cpu().numpy(),
+                                                      logits.shape[1])["interior"]).to(logits.device)
+            hit = (logits.argmax(-1) == b["targets"]) & inner
+            acc = hit.sum() / inner.sum().clamp(min=1)
+        return loss, {"loss": loss.detach(), "interior_acc": acc}
 
 
 def _position_groups(n: np.ndarray, L: int) -> dict[str, np.ndarray]:
@@ -1037,8 +1070,8 @@ def evaluate_spans(model: PoseInterpolator, src: _SpanBatchSource, batch_size: i
     tf = np.full((len(src), L), -1, np.int64)
     for a in range(0, len(src), batch_size):
         idx = np.arange(a, min(a + batch_size, len(src)))
-        b = src.batch(idx, model)
-        logits = model(b["tokens"], b["n_codes"], **b["kwargs"])[:, 1:]
+        b = src.batch(idx, model.config)
+        logits = model(b["tokens"], b["n_codes"], **_model_inputs(model, b))[:, 1:]
         tf[idx, :logits.shape[1]] = logits.argmax(-1).numpy()
     kw: dict[str, Any] = {}
     if model.config.use_style:
@@ -1063,116 +1096,279 @@ def evaluate_spans(model: PoseInterpolator, src: _SpanBatchSource, batch_size: i
             "copy_endpoint": _accuracies(copy, true, src.n)}
 
 
+
 def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
                    top_config: InterpolatorConfig, bottom_config: InterpolatorConfig,
                    seed: int = 0, strides: Sequence[int] = (1, 2), resume: bool = True,
-                   progress: bool = True, save_every: int = 250,
-                   extra_metrics: dict | None = None) -> tuple[PoseInterpolator, PoseInterpolator, dict]:
+                   progress: bool = True, checkpoint_every: int = 200,
+                   extra_metrics: dict | None = None, callback: Any = None
+                   ) -> tuple[PoseInterpolator, PoseInterpolator, dict]:
     """Train the top and bottom interpolators on coded clips (the part that needs no tokenizer).
 
-    Both models step together (one batch of top spans and one of bottom spans per step), with
-    the end-weighted loss (eq. 6). A resumable state is written atomically to
-    ``interpolator_train.pt`` every ``save_every`` steps; at the end ``top.pt``, ``bottom.pt``
-    and ``metrics.json`` are written and the state file removed.
+    Two stages of :func:`rdkit_dance.train.fit` (progress bar, atomic resumable
+    ``train_state.pt``, DDP under ``torchrun``): the top model, then the bottom model, each
+    with the end-weighted loss (eq. 6). Teacher forcing: the bottom model reads the true top
+    codes of its span. Writes ``top.pt``, ``bottom.pt`` and ``metrics.json`` to ``out_dir``.
 
     Parameters
     ----------
     clips : sequence of CodedClip
         ``split == 'test'`` clips are held out for the metrics.
     top_config, bottom_config : InterpolatorConfig
-        Their ``steps`` must agree (the models step together).
+        Levels ``'top'`` and ``'bottom'``.
+    seed : int
+        Same seed, same data -> same models (on CPU).
     strides : sequence of int
-        Train on spans over 1, 2, ... beats: stride 1 is what generation uses; longer spans add
-        data and cover sparser key frames. Held-out metrics use stride 1 only.
+        Train on spans over 1, 2, ... consecutive key frames. Stride 1 is what generation
+        uses; longer spans add data and cover sparser key frames. Held-out metrics use 1.
+    resume : bool
+        Continue from ``out_dir/train_state.pt`` (an error if it was written for other settings).
+    callback : callable, optional
+        ``callback(global_step, logs)`` after every step (see :func:`rdkit_dance.train.fit`).
 
     Returns
     -------
-    top_model, bottom_model, metrics
+    top_model, bottom_model : PoseInterpolator
+        On the CPU, in eval mode.
+    metrics : dict
+        Also in ``metrics.json``: per level ``teacher_forced`` / ``greedy`` / ``copy_endpoint``
+        held-out accuracy on ``interior`` codes, split into ``near_ends`` (next to a key) and
+        ``middle``; ``train_seconds``; loss ``history``.
     """
-    from tqdm.auto import tqdm
+    from .train import Stage, distributed_context, fit
     if top_config.level != "top" or bottom_config.level != "bottom":
         raise InterpolatorError("top_config/bottom_config must have levels 'top'/'bottom'")
-    if top_config.steps != bottom_config.steps:
-        raise InterpolatorError("top and bottom configs must have the same number of steps")
+    strides = tuple(int(s) for s in strides)
+    if not strides or min(strides) < 1:
+        raise InterpolatorError(f"strides must be positive integers, got {strides}")
     out_dir = Path(out_dir)
     train = [c for c in clips if c.split != "test"]
     test = [c for c in clips if c.split == "test"]
     cfgs = {"top": top_config, "bottom": bottom_config}
-    sources = {lv: _SpanBatchSource.build(train, lv, strides, cfgs[lv].max_span, cfgs[lv].style_dim)
-               for lv in cfgs}
+    sources = {lv: _SpanBatchSource.build(train, lv, strides, c.max_span, c.style_dim)
+               for lv, c in cfgs.items()}
     for lv, src in sources.items():
         if len(src) == 0:
-            raise InterpolatorError(f"no {lv} training spans: need clips with at least two key "
+            raise InterpolatorError(f"no {lv} training spans: the clips need at least two key "
                                     f"frames in different {cfgs[lv].rate}-frame slots")
     torch.manual_seed(seed)
-    models = {lv: PoseInterpolator(cfgs[lv]) for lv in cfgs}
-    opts = {lv: torch.optim.AdamW(models[lv].parameters(), lr=cfgs[lv].lr, weight_decay=0.01)
-            for lv in cfgs}
-    steps = top_config.steps
-    start, elapsed = 0, 0.0
-    state_path = out_dir / STATE_FILE
-    run_id = {"seed": seed, "strides": list(strides),
-              "n_spans": {lv: len(s) for lv, s in sources.items()}}
-    if resume and state_path.is_file():
-        saved, state, extra = load_checkpoint(state_path, TRAIN_KIND)
-        if (saved == {lv: dataclasses.asdict(c) for lv, c in cfgs.items()}
-                and extra.get("run") == run_id):
-            for lv in cfgs:
-                models[lv].load_state_dict(state[lv])
-                opts[lv].load_state_dict(state[lv + "_optim"])
-            start, elapsed = int(extra["step"]), float(extra["seconds"])
-    for m in models.values():
-        m.train()
-    warmup = max(1, steps // 20)
-    losses = {lv: float("nan") for lv in cfgs}
-    t0 = time.perf_counter()
-    bar = tqdm(range(start, steps), desc="train interpolator", disable=not progress,
-               initial=start, total=steps)
-    for step in bar:
-        # Per-step seeding: a resumed run draws the same batches and dropout as an unbroken one.
-        rng = np.random.default_rng([seed, step])
-        torch.manual_seed(seed * 1_000_003 + step)
-        # Linear warm-up, then cosine decay to 10 %.
-        frac = (step + 1) / warmup if step < warmup else \
-            0.1 + 0.45 * (1 + math.cos(math.pi * (step - warmup) / max(1, steps - warmup)))
-        for lv in cfgs:
-            src, model, opt = sources[lv], models[lv], opts[lv]
-            for g in opt.param_groups:
-                g["lr"] = cfgs[lv].lr * frac
-            b = src.batch(rng.integers(len(src), size=cfgs[lv].batch_size), model)
-            logits = model(b["tokens"], b["n_codes"], **b["kwargs"])[:, 1:]
-            loss = span_loss(logits, b["targets"], b["n_codes"], cfgs[lv].alpha)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            opt.step()
-            losses[lv] = loss.item()
-        bar.set_postfix(top=f"{losses['top']:.3f}", bottom=f"{losses['bottom']:.3f}")
-        if (step + 1) % save_every == 0 and step + 1 < steps:
-            state = {}
-            for lv in cfgs:
-                state[lv] = models[lv].state_dict()
-                state[lv + "_optim"] = opts[lv].state_dict()
-            save_checkpoint(state_path, TRAIN_KIND, {lv: dataclasses.asdict(c) for lv, c in cfgs.items()},
-                            state, {"step": step + 1, "run": run_id,
-                                    "seconds": elapsed + time.perf_counter() - t0})
-    seconds = elapsed + time.perf_counter() - t0
-    metrics: dict[str, Any] = {"seed": seed, "steps": steps, "strides": list(strides),
-                               "alpha": bottom_config.alpha, "attention": bottom_config.attention,
+    models = nn.ModuleDict({lv: PoseInterpolator(c) for lv, c in cfgs.items()})
+    stages = [Stage(name=lv, steps=cfgs[lv].steps, module=_SpanLoss(models[lv]),
+                    batch=sources[lv].batcher(cfgs[lv], seed, i), lr=cfgs[lv].lr,
+                    weight_decay=0.0, grad_clip=1.0)
+              for i, lv in enumerate(cfgs)]
+    run_config = {lv: dataclasses.asdict(c) for lv, c in cfgs.items()}
+    run_config.update(strides=list(strides), n_spans={lv: len(s) for lv, s in sources.items()})
+    result = fit(models, stages, out_dir, kind="interpolator", config=run_config, seed=seed,
+                 resume=resume, checkpoint_every=checkpoint_every, progress=progress,
+                 callback=callback)
+    models.cpu().eval()
+    rank, _, _ = distributed_context()
+    metrics: dict[str, Any] = {"seed": seed, "steps": {lv: c.steps for lv, c in cfgs.items()},
+                               "strides": list(strides), "alpha": bottom_config.alpha,
+                               "attention": bottom_config.attention,
                                "use_style": bottom_config.use_style,
-                               "train_seconds": round(seconds, 2),
-                               "n_train_spans": run_id["n_spans"],
-                               "final_loss": {lv: round(v, 4) for lv, v in losses.items()}}
+                               "n_train_spans": run_config["n_spans"],
+                               "train_seconds": round(result.seconds, 2)}
     metrics.update(extra_metrics or {})
-    for lv in cfgs:
-        held = _SpanBatchSource.build(test, lv, (1,), cfgs[lv].max_span, cfgs[lv].style_dim)
+    for lv, c in cfgs.items():
+        held = _SpanBatchSource.build(test, lv, (1,), c.max_span, c.style_dim)
         metrics[lv] = evaluate_spans(models[lv], held)
-        models[lv].eval()
-    for lv in cfgs:
-        models[lv].save(out_dir / f"{lv}.pt", extra={"metrics": metrics})
-    tmp = out_dir / (METRICS_FILE + ".tmp")
-    tmp.write_text(json.dumps(metrics, indent=1))
-    tmp.replace(out_dir / METRICS_FILE)
-    if state_path.is_file():
-        state_path.unlink()
+    metrics["history"] = result.history
+    if rank == 0:
+        for lv in cfgs:
+            models[lv].save(out_dir / f"{lv}.pt", extra={"metrics": {k: v for k, v in metrics.items()
+                                                                     if k != "history"}})
+        tmp = out_dir / (METRICS_FILE + ".tmp")
+        tmp.write_text(json.dumps(metrics, indent=1))
+        tmp.replace(out_dir / METRICS_FILE)
     return models["top"], models["bottom"], metrics
+
+
+def clip_beat_frames(clip: Any, dance: Any, fps: float = 60.0) -> np.ndarray:
+    """Beat frames of a corpus clip: the manifest's true beats when it has them (the sample
+    corpus does), else the dance file's ``beat_frames``, else beat tracking of its music.
+
+    Returns
+    -------
+    np.ndarray [shape=(K,)], int64
+        Motion frames ``round(fps * t)`` inside the dance, increasing (SPEC 4).
+    """
+    extra = getattr(clip, "extra", {}) or {}
+    frames = None
+    for key in ("beat_frames",):
+        if extra.get(key) is not None:
+            frames = np.asarray(extra[key], dtype=np.float64)
+    if frames is None:
+        for key in ("beat_times", "true_beat_times", "beats"):
+            if extra.get(key) is not None:
+                frames = np.round(np.asarray(extra[key], dtype=np.float64) * fps)
+                break
+    if frames is None and getattr(dance, "beat_frames", None) is not None:
+        frames = np.asarray(dance.beat_frames, dtype=np.float64)
+    if frames is None and getattr(clip, "music", None) is not None:
+        frames = np.round(_track_beats(clip.music) * fps)
+    if frames is None:
+        raise InterpolatorError(f"clip {clip.name!r}: no beats in the manifest or dance file and "
+                                "no music to beat-track")
+    frames = np.unique(frames.astype(np.int64))
+    return frames[(frames >= 0) & (frames < dance.n_frames)]
+
+
+def _track_beats(music: Path) -> np.ndarray:
+    """Beat times (s) of a music file with the project's beat tracker (or plain librosa)."""
+    try:
+        from . import audio
+        if hasattr(audio, "beat_times"):
+            return np.asarray(audio.beat_times(music), dtype=np.float64)
+    except ImportError:
+        pass
+    import librosa
+    y, sr = librosa.load(str(music), sr=22050, mono=True)
+    _, beats = librosa.beat.beat_track(y=y, sr=sr, units="time")
+    return np.asarray(beats, dtype=np.float64)
+
+
+def code_corpus(data_dir: str | Path, tokenizer: Any, style_encoder: Any = None
+                ) -> list[CodedClip]:
+    """Every clip of a corpus folder as codes, beats and (optionally) style vector."""
+    from .datasets import load_corpus
+    corpus = load_corpus(data_dir)
+    dances = [c.load_dance(fps=tokenizer.fps) for c in corpus]
+    keep = [(c, d) for c, d in zip(corpus, dances) if d.n_frames >= TOP_RATE]
+    if not keep:
+        raise InterpolatorError(f"{data_dir}: no clip has the {TOP_RATE} frames a top code needs")
+    codes = tokenizer.encode_many([d.joints for _, d in keep], names=[c.name for c, _ in keep])
+    out = []
+    for (clip, d), (top, bottom) in zip(keep, codes):
+        style = None
+        if style_encoder is not None and d.n_frames >= style_encoder.config.min_frames:
+            style = style_encoder.style_from_clip(d.joints, d.fps)
+        elif style_encoder is not None:
+            style = style_encoder.style_for_genre(clip.genre)
+        out.append(CodedClip(clip.name, clip.genre, clip.split, top, bottom,
+                             clip_beat_frames(clip, d, d.fps), style))
+    return out
+
+
+def train_interpolator(data_dir: str | Path, tokenizer_dir: str | Path, out_dir: str | Path,
+                       preset: str = "tiny", seed: int = 0, style_dir: str | Path | None = None,
+                       steps: int | None = None, strides: Sequence[int] = (1, 2),
+                       resume: bool = True, progress: bool = True, checkpoint_every: int = 200,
+                       **overrides: Any) -> dict:
+    """Train both pose interpolators on a corpus folder (paper 2.3.2).
+
+    Encodes every clip with the tokenizer, takes its beats (the manifest's true beats, else
+    beat tracking), forms the spans between consecutive beats at both code levels exactly as
+    :func:`interpolate_dance` does, and trains the top and the bottom model on them.
+
+    Parameters
+    ----------
+    data_dir : str or Path
+        Corpus folder (``corpus.json``); ``test`` clips are held out for ``metrics.json``.
+    tokenizer_dir : str or Path
+        A trained tokenizer (:meth:`rdkit_dance.vqvae.Tokenizer.load`).
+    out_dir : str or Path
+        Gets ``top.pt``, ``bottom.pt``, ``style.pt`` (the style encoder used, so the folder is
+        self-contained), ``metrics.json`` and the resumable ``train_state.pt``.
+    preset : {'tiny', 'paper'}
+    seed : int
+    style_dir : str or Path, optional
+        A trained style encoder; if omitted (and the style is used) one is trained first into
+        ``out_dir/style`` with the same preset and seed.
+    steps : int, optional
+        Steps per level (overrides the preset).
+    strides : sequence of int
+        See :func:`train_on_codes`.
+    **overrides
+        :class:`InterpolatorConfig` fields for both levels, e.g. ``alpha=0`` (plain cross
+        entropy), ``attention='plain'``, ``use_style=False`` (the Table 3 ablations).
+
+    Returns
+    -------
+    dict
+        The metrics written to ``metrics.json``.
+    """
+    from .style import StyleEncoder, train_style
+    from .vqvae import Tokenizer
+    out_dir = Path(out_dir)
+    tok = Tokenizer.load(tokenizer_dir)
+    use_style = overrides.get("use_style", True)
+    style_model, style_metrics = None, None
+    if use_style:
+        if style_dir is None:
+            style_model = train_style(data_dir, out_dir / "style", preset=preset, seed=seed,
+                                      resume=resume, progress=progress)
+            style_dir = out_dir / "style"
+        else:
+            style_model = StyleEncoder.load(style_dir)
+        mfile = Path(style_dir) / "metrics.json"
+        if mfile.is_file():
+            style_metrics = json.loads(mfile.read_text()).get("heldout")
+    clips = code_corpus(data_dir, tok, style_model)
+    if steps is not None:
+        overrides["steps"] = steps
+    style_dim = style_model.dim if style_model is not None else 1
+    top_cfg = InterpolatorConfig.preset(preset, level="top", codebook_size=tok.k_top,
+                                        top_codebook_size=tok.k_top, style_dim=style_dim,
+                                        **overrides)
+    bottom_cfg = InterpolatorConfig.preset(preset, level="bottom", codebook_size=tok.k_bottom,
+                                           top_codebook_size=tok.k_top, style_dim=style_dim,
+                                           **overrides)
+    extra = {"preset": preset, "tokenizer": str(tokenizer_dir), "n_clips": len(clips)}
+    if style_metrics is not None:
+        extra["style_heldout"] = style_metrics
+    _, _, metrics = train_on_codes(clips, out_dir, top_cfg, bottom_cfg, seed=seed,
+                                   strides=strides, resume=resume, progress=progress,
+                                   checkpoint_every=checkpoint_every, extra_metrics=extra)
+    if style_model is not None:
+        style_model.save(out_dir / "style.pt")
+    return metrics
+
+
+# -- command line ------------------------------------------------------------------------------
+
+def register_train_cli(train_subparsers: Any) -> None:
+    """Add ``rdkit-dance train interpolator`` to the ``train`` command's sub-parsers."""
+    p = train_subparsers.add_parser(
+        "interpolator", help="train the top and bottom pose interpolators",
+        description="Train the conditional pose-interpolation networks (paper 2.3) on the "
+                    "spans between consecutive beats; writes top.pt, bottom.pt, style.pt and "
+                    "metrics.json.")
+    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
+    p.add_argument("--tokenizer", required=True, help="trained tokenizer folder")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--preset", default="tiny", choices=["tiny", "paper"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--style", default=None,
+                   help="trained style encoder folder (default: train one into OUT/style)")
+    p.add_argument("--steps", type=int, default=None, help="steps per level")
+    p.add_argument("--alpha", type=float, default=None,
+                   help="end weighting of the loss (eq. 6); 0 = plain cross entropy")
+    p.add_argument("--attention", choices=["joint", "plain"], default=None,
+                   help="'plain' = Table 3 ablation without T->B fusion")
+    p.add_argument("--no-style", action="store_true", help="Table 3 ablation without S")
+    p.add_argument("--no-resume", action="store_true", help="start over")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cli_train_interpolator)
+
+
+def _cli_train_interpolator(args: argparse.Namespace) -> int:
+    overrides: dict[str, Any] = {}
+    if args.alpha is not None:
+        overrides["alpha"] = args.alpha
+    if args.attention is not None:
+        overrides["attention"] = args.attention
+    if args.no_style:
+        overrides["use_style"] = False
+    m = train_interpolator(args.data, args.tokenizer, args.out, preset=args.preset,
+                           seed=args.seed, style_dir=args.style, steps=args.steps,
+                           resume=not args.no_resume, progress=not args.quiet, **overrides)
+    for lv in ("top", "bottom"):
+        g = m[lv].get("greedy", {})
+        base = m[lv].get("copy_endpoint", {})
+        if g.get("interior") is not None:
+            print(f"{lv}: held-out interior accuracy {g['interior']:.3f} "
+                  f"(copy-endpoint baseline {base['interior']:.3f})")
+    print(f"models -> {args.out} ({m['train_seconds']:.0f} s)")
+    return 0

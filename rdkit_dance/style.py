@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -39,7 +38,6 @@ __all__ = ["StyleConfig", "StyleEncoder", "StyleError", "train_style", "load_sty
 CHECKPOINT_KIND = "style"
 #: File names inside a style folder.
 MODEL_FILE = "style.pt"
-STATE_FILE = "style_train.pt"
 METRICS_FILE = "metrics.json"
 
 #: Input channels per frame: 24 root-relative joints and their velocities, x/y/z each.
@@ -354,37 +352,57 @@ def _accuracy(model: StyleEncoder, clips: Sequence) -> dict[str, float]:
     return out
 
 
+class _StyleLoss(nn.Module):
+    """Genre cross entropy as a module (what :func:`rdkit_dance.train.fit` steps)."""
+
+    def __init__(self, model: StyleEncoder) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        _, logits = self.model(batch["x"])
+        loss = nn.functional.cross_entropy(logits, batch["y"])
+        acc = (logits.argmax(1) == batch["y"]).float().mean()
+        return loss, {"loss": loss.detach(), "acc": acc.detach()}
+
+
 def train_style(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", seed: int = 0,
                 steps: int | None = None, resume: bool = True, progress: bool = True,
-                save_every: int = 100, **overrides: Any) -> StyleEncoder:
+                checkpoint_every: int = 200, callback: Any = None,
+                **overrides: Any) -> StyleEncoder:
     """Train the style encoder on a corpus folder to classify genre.
+
+    Uses the shared loop :func:`rdkit_dance.train.fit` (progress bar, atomic resumable
+    ``train_state.pt``, DDP under ``torchrun``).
 
     Parameters
     ----------
     data_dir : str or Path
         A corpus folder (``corpus.json``); clips with ``split == 'test'`` are held out.
     out_dir : str or Path
-        Gets ``style.pt`` (the encoder), ``metrics.json`` and, while training,
-        ``style_train.pt`` (resumable state, written atomically every ``save_every`` steps).
+        Gets ``style.pt`` (the encoder), ``metrics.json`` and ``train_state.pt``.
     preset : {'tiny', 'paper'}
     seed : int
         Same seed, same corpus -> same weights (on CPU).
     steps : int, optional
         Overrides the preset's step count.
     resume : bool
-        Continue from ``style_train.pt`` if it is there and has the same config.
+        Continue from ``out_dir/train_state.pt`` if it is there (an error if it was written
+        for another config).
     progress : bool
         Show a tqdm progress bar.
+    callback : callable, optional
+        ``callback(global_step, logs)`` after every step (see :func:`rdkit_dance.train.fit`).
     **overrides
         Any other :class:`StyleConfig` field.
 
     Returns
     -------
     StyleEncoder
-        In eval mode, with genre means filled in. ``metrics.json`` holds held-out
+        On the CPU in eval mode, with genre means filled in. ``metrics.json`` holds held-out
         ``window_accuracy`` and ``clip_accuracy``, ``chance`` and ``train_seconds``.
     """
-    from tqdm.auto import tqdm
+    from .train import Stage, distributed_context, fit
     out_dir = Path(out_dir)
     if steps is not None:
         overrides["steps"] = steps
@@ -401,51 +419,33 @@ def train_style(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
     model.feat_mean.copy_(torch.from_numpy(feats.mean(0)))
     # Root channels are identically zero: floor the std so they stay zero, not NaN.
     model.feat_std.copy_(torch.from_numpy(np.maximum(feats.std(0), 1e-3)))
-    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=1e-2)
-    start, elapsed = 0, 0.0
-    state_path = out_dir / STATE_FILE
-    if resume and state_path.is_file():
-        saved_cfg, state, extra = load_checkpoint(state_path, CHECKPOINT_KIND + "_train",
-                                                  StyleConfig)
-        if saved_cfg == config and extra.get("seed") == seed:
-            model.load_state_dict(state["model"])
-            opt.load_state_dict(state["optim"])
-            start, elapsed = int(extra["step"]), float(extra["seconds"])
-    t0 = time.perf_counter()
-    model.train()
-    bar = tqdm(range(start, config.steps), desc="train style", disable=not progress,
-               initial=start, total=config.steps)
-    for step in bar:
-        # Per-step seeding makes a resumed run identical to an uninterrupted one.
+
+    def batch(step: int) -> dict:
         rng = np.random.default_rng([seed, step])
-        torch.manual_seed(seed * 1_000_003 + step)
         x, y = _sample_windows(train, genres, config.window, config.batch_size, rng)
-        _, logits = model(torch.from_numpy(x))
-        loss = nn.functional.cross_entropy(logits, torch.from_numpy(y))
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        bar.set_postfix(loss=f"{loss.item():.3f}")
-        if (step + 1) % save_every == 0 and step + 1 < config.steps:
-            save_checkpoint(state_path, CHECKPOINT_KIND + "_train", config,
-                            {"model": model.state_dict(), "optim": opt.state_dict()},
-                            {"step": step + 1, "seed": seed,
-                             "seconds": elapsed + time.perf_counter() - t0})
-    seconds = elapsed + time.perf_counter() - t0
-    model.eval()
+        return {"x": torch.from_numpy(x), "y": torch.from_numpy(y)}
+
+    stage = Stage(name="genre", steps=config.steps, module=_StyleLoss(model), batch=batch,
+                  lr=config.lr, weight_decay=0.0)
+    result = fit(model, [stage], out_dir, kind="style", config=config, seed=seed,
+                 resume=resume, checkpoint_every=checkpoint_every, progress=progress,
+                 callback=callback)
+    model.cpu().eval()
     with torch.no_grad():
         for gi, g in enumerate(genres):
             embs = [model.embed(j) for _, gg, j in train if gg == g]
             model.genre_styles[gi] = torch.from_numpy(np.mean(embs, axis=0))
     metrics = {"preset": preset, "seed": seed, "steps": config.steps, "genres": list(genres),
                "chance": 1.0 / len(genres), "n_train_clips": len(train),
-               "train_seconds": round(seconds, 2), "heldout": _accuracy(model, test)}
-    model.save(out_dir / MODEL_FILE, extra={"metrics": metrics})
-    tmp = out_dir / (METRICS_FILE + ".tmp")
-    tmp.write_text(json.dumps(metrics, indent=1))
-    tmp.replace(out_dir / METRICS_FILE)
-    if state_path.is_file():
-        state_path.unlink()
+               "n_test_clips": len(test), "train_seconds": round(result.seconds, 2),
+               "heldout": _accuracy(model, test), "history": result.history}
+    rank, _, _ = distributed_context()
+    if rank == 0:
+        model.save(out_dir / MODEL_FILE, extra={"metrics": {k: v for k, v in metrics.items()
+                                                            if k != "history"}})
+        tmp = out_dir / (METRICS_FILE + ".tmp")
+        tmp.write_text(json.dumps(metrics, indent=1))
+        tmp.replace(out_dir / METRICS_FILE)
     return model
 
 
