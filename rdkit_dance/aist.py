@@ -1,0 +1,520 @@
+"""AIST++ motion files: safe pickle loading, names, and corpus building (SPEC sections 2, 8).
+
+AIST++ (Li et al., "AI Choreographer", ICCV 2021; google.github.io/aistplusplus_dataset)
+ships one pickle per sequence:
+
+* ``motions/NAME.pkl``: ``smpl_poses`` (T, 72) local axis-angle per SMPL joint, radians;
+  ``smpl_trans`` (T, 3) and ``smpl_scaling`` (1,), with ``trans / scaling`` the root
+  translation in metres (the SMPL body is the zero-shape one, so every dancer has SMPL's
+  size); 60 fps; y-up.
+* ``keypoints3d/NAME.pkl``: ``keypoints3d`` and ``keypoints3d_optim`` (T, 17, 3), COCO-17
+  keypoints in centimetres.
+
+Pickles can run code when loaded, so these are read with :class:`RestrictedUnpickler`, which
+reconstructs numpy arrays and plain Python data and refuses everything else before it runs.
+
+Sequence names such as ``gBR_sBM_cAll_d04_mBR0_ch01`` carry genre, situation, camera, dancer,
+music and choreography (:func:`parse_aist_name`). A dance's ``genre`` is the two-letter
+AIST++ code (``'BR'``) and its ``music`` the music id (``'mBR0'``), as in the AIST++ tools
+and the papers that use them.
+"""
+from __future__ import annotations
+
+import io
+import pickle
+import random
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .formats import FormatError
+from .motion import Dance, MotionError
+from .skeleton import FPS, forward_kinematics
+
+__all__ = ["load_aist_pkl", "parse_aist_name", "safe_load_pickle", "RestrictedUnpickler",
+           "build_aist_corpus", "AIST_GENRES", "AIST_SITUATIONS", "COCO17_NAMES",
+           "AIST_FPS", "register_cli"]
+
+#: AIST++ motion frame rate.
+AIST_FPS = 60.0
+
+#: The ten AIST++ genres: code -> name.
+AIST_GENRES: dict[str, str] = {
+    "BR": "Break", "PO": "Pop", "LO": "Lock", "MH": "Middle Hip-hop",
+    "LH": "LA-style Hip-hop", "HO": "House", "WA": "Waack", "KR": "Krump",
+    "JS": "Street Jazz", "JB": "Ballet Jazz",
+}
+#: Filming situations of the AIST Dance DB (AIST++ uses BM and FM).
+AIST_SITUATIONS: dict[str, str] = {
+    "BM": "Basic dance", "FM": "Advanced dance", "MM": "Moving camera", "GR": "Group dance",
+    "SH": "Showcase", "CY": "Cypher", "BT": "Battle",
+}
+#: COCO-17 keypoint order of AIST++ ``keypoints3d``.
+COCO17_NAMES: tuple[str, ...] = (
+    "nose", "leye", "reye", "lear", "rear", "lshoulder", "rshoulder", "lelbow", "relbow",
+    "lwrist", "rwrist", "lhip", "rhip", "lknee", "rknee", "lankle", "rankle",
+)
+
+_NAME_RE = re.compile(
+    r"^g(?P<genre>[A-Z]{2})_s(?P<situation>[A-Z]{2})_c(?P<camera>All|\d{2})"
+    r"_(?P<dancers>d\d{2}(?:_d\d{2})*)_m(?P<music>[A-Z]{2}\d)_ch(?P<choreo>\d{2})$")
+
+
+def parse_aist_name(name: str | Path) -> dict[str, Any]:
+    """Fields of an AIST++ sequence name.
+
+    Parameters
+    ----------
+    name : str or Path
+        ``'gBR_sBM_cAll_d04_mBR0_ch01'``, optionally with a folder and extension.
+
+    Returns
+    -------
+    dict
+        ``genre`` ('BR'), ``genre_name`` ('Break'), ``situation`` ('BM'),
+        ``situation_name`` ('Basic dance'), ``camera`` ('cAll'), ``dancer`` ('d04'; group
+        dances: 'd01_d02_d03'), ``music`` ('mBR0'), ``choreography`` ('ch01').
+
+    Raises
+    ------
+    ValueError
+        If the name does not follow the AIST++ pattern or names an unknown genre.
+
+    Examples
+    --------
+    >>> parse_aist_name("gBR_sBM_cAll_d04_mBR0_ch01")["genre_name"]
+    'Break'
+    """
+    stem = Path(str(name)).name.split(".")[0]
+    m = _NAME_RE.match(stem)
+    if not m:
+        raise ValueError(f"{stem!r} is not an AIST++ name like 'gBR_sBM_cAll_d04_mBR0_ch01' "
+                         "(g<genre>_s<situation>_c<camera>_d<dancer>_m<music>_ch<choreography>)")
+    g = m["genre"]
+    if g not in AIST_GENRES:
+        raise ValueError(f"{stem!r}: unknown AIST++ genre {g!r}; known: {', '.join(AIST_GENRES)}")
+    return {"genre": g, "genre_name": AIST_GENRES[g], "situation": m["situation"],
+            "situation_name": AIST_SITUATIONS.get(m["situation"], "unknown"),
+            "camera": "c" + m["camera"], "dancer": m["dancers"], "music": "m" + m["music"],
+            "choreography": "ch" + m["choreo"]}
+
+
+# ============================================================================ safe pickles
+def _latin1_encode(obj: str, encoding: str = "latin1") -> bytes:
+    """``_codecs.encode`` as protocol-2 pickles use it for bytes, latin-1 only."""
+    if encoding not in ("latin1", "latin-1") or not isinstance(obj, str):
+        raise pickle.UnpicklingError(f"refusing _codecs.encode with encoding {encoding!r}")
+    return obj.encode("latin1")
+
+
+def _allowed() -> dict[tuple[str, str], Any]:
+    import builtins
+    import collections
+
+    try:
+        from numpy._core import multiarray, numeric
+    except ImportError:  # numpy < 2
+        from numpy.core import multiarray, numeric  # type: ignore[no-redef]
+    allowed: dict[tuple[str, str], Any] = {}
+    for mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
+        allowed[(mod, "_reconstruct")] = multiarray._reconstruct
+        allowed[(mod, "scalar")] = multiarray.scalar
+    for mod in ("numpy.core.numeric", "numpy._core.numeric"):
+        if hasattr(numeric, "_frombuffer"):
+            allowed[(mod, "_frombuffer")] = numeric._frombuffer
+    allowed[("numpy", "ndarray")] = np.ndarray
+    allowed[("numpy", "dtype")] = np.dtype
+    # numpy >= 1.25 pickles a dtype's class as numpy.dtypes.<Name>DType.
+    import numpy.dtypes as npd
+    for n in dir(npd):
+        if n.endswith("DType"):
+            allowed[("numpy.dtypes", n)] = getattr(npd, n)
+    # Plain data constructors only: nothing that reaches attributes, code or the system.
+    for n in ("dict", "list", "tuple", "set", "frozenset", "bytearray", "bytes", "str", "int",
+              "float", "complex", "bool", "slice", "range"):
+        allowed[("builtins", n)] = getattr(builtins, n)
+        allowed[("__builtin__", n)] = allowed[("builtins", n)]
+    allowed[("collections", "OrderedDict")] = collections.OrderedDict
+    allowed[("_codecs", "encode")] = _latin1_encode
+    return allowed
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """An unpickler that rebuilds numpy arrays and plain data and refuses anything else.
+
+    ``find_class`` answers only for numpy's array/dtype/scalar reconstruction functions and
+    the plain-data builtins (dict, list, tuple, str, numbers, ...); any other global (for
+    example ``os.system`` smuggled in through ``__reduce__``) raises
+    :class:`pickle.UnpicklingError` before it can be called. Persistent ids are refused too.
+    """
+
+    _ALLOWED: dict[tuple[str, str], Any] | None = None
+
+    def find_class(self, module: str, name: str) -> Any:
+        if RestrictedUnpickler._ALLOWED is None:
+            RestrictedUnpickler._ALLOWED = _allowed()
+        try:
+            return RestrictedUnpickler._ALLOWED[(module, name)]
+        except KeyError:
+            raise pickle.UnpicklingError(
+                f"refusing to load {module}.{name}: only numpy arrays and plain data "
+                "(dict, list, numbers, strings) are allowed") from None
+
+    def persistent_load(self, pid: Any) -> Any:
+        raise pickle.UnpicklingError("refusing persistent ids")
+
+
+def safe_load_pickle(path: str | Path) -> Any:
+    """Load a pickle with :class:`RestrictedUnpickler`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    FormatError
+        If it is not a pickle, is truncated, or asks for anything but numpy arrays and plain
+        data (the message names what it asked for; nothing of it has run).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    data = path.read_bytes()
+    try:
+        return RestrictedUnpickler(io.BytesIO(data)).load()
+    except pickle.UnpicklingError as exc:
+        msg = str(exc)
+        if msg.startswith("refusing"):
+            raise FormatError(f"{path}: unsafe pickle, {msg}") from None
+        raise FormatError(f"{path}: not a readable pickle ({msg})") from None
+    except (EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
+            OverflowError, MemoryError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{path}: not a readable pickle ({type(exc).__name__}: "
+                          f"{str(exc)[:200] or 'truncated?'})") from None
+
+
+# ============================================================================ reading
+def _array(data: dict, key: str, path: Path, ndim_shapes: tuple[tuple[int | None, ...], ...]
+           ) -> np.ndarray:
+    v = data[key]
+    try:
+        arr = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise FormatError(f"{path}: {key!r} is not numeric ({type(v).__name__})") from None
+    for shape in ndim_shapes:
+        if arr.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, arr.shape)):
+            break
+    else:
+        want = " or ".join("(" + ", ".join("T" if s is None else str(s) for s in sh) + ")"
+                           for sh in ndim_shapes)
+        raise FormatError(f"{path}: {key!r} has shape {arr.shape}, expected {want}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        frame = int(np.nonzero(bad.reshape(len(arr), -1).any(axis=1))[0][0]) if arr.ndim else 0
+        raise FormatError(f"{path}: {key!r} has NaN/inf values (first at frame {frame})")
+    return arr
+
+
+def load_aist_pkl(path: str | Path, keypoints: str = "coco17", source_fps: float = AIST_FPS,
+                  on_floor: bool = False) -> Dance:
+    """Read an AIST++ motion or keypoints3d pickle as a dance.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``motions/NAME.pkl`` (``smpl_poses``, ``smpl_trans``, optional ``smpl_scaling``,
+        1 if absent) or ``keypoints3d/NAME.pkl`` (``keypoints3d_optim`` preferred, else
+        ``keypoints3d``; centimetres).
+    keypoints : {'coco17', 'smpl24'}
+        For keypoints files only. COCO-17 is not SMPL-24: ``'coco17'`` returns the 17
+        keypoints as they are (``meta['skeleton'] = 'coco17'``, names in
+        ``meta['joint_names']``); ``'smpl24'`` estimates SMPL-24 from them (hips, knees,
+        ankles, shoulders, elbows and wrists taken as they are; head from the ears; the
+        spine, pelvis, neck, clavicles, toes and hands estimated at SMPL proportions, see
+        :func:`rdkit_dance.bvh.complete_smpl24`; ``meta['estimated']`` lists them). Either
+        way it is an approximation of the SMPL fit in ``motions/``: prefer those.
+    source_fps : float
+        Frame rate of the file (AIST++: 60).
+    on_floor : bool
+        Shift vertically so the lowest joint touches y = 0 (AIST++ floors are not at 0).
+
+    Returns
+    -------
+    Dance
+        Joints in metres, y-up; ``genre`` the AIST++ genre code and ``music`` the music id
+        when the file name is an AIST++ name (else None); ``meta`` holds the parsed name,
+        ``smpl_scaling`` and the source.
+
+    Raises
+    ------
+    FileNotFoundError, FormatError
+        Missing file; unsafe, corrupt or truncated pickle; missing keys; wrong shapes;
+        NaN/inf; non-positive scaling.
+    """
+    path = Path(path)
+    if keypoints not in ("coco17", "smpl24"):
+        raise FormatError(f"keypoints must be 'coco17' or 'smpl24', got {keypoints!r}")
+    data = safe_load_pickle(path)
+    if not isinstance(data, dict):
+        raise FormatError(f"{path}: expected a dict of arrays, got {type(data).__name__}")
+    try:
+        info = parse_aist_name(path)
+    except ValueError:
+        info = {}
+    meta: dict[str, Any] = {"source": "aist++", "file": str(path)}
+    if info:
+        meta["aist"] = info
+    if "smpl_poses" in data:
+        if "smpl_trans" not in data:
+            raise FormatError(f"{path}: has 'smpl_poses' but no 'smpl_trans' (keys: "
+                              f"{sorted(map(str, data))})")
+        poses = _array(data, "smpl_poses", path, ((None, 72), (None, 24, 3)))
+        trans = _array(data, "smpl_trans", path, ((None, 3),))
+        if len(poses) != len(trans):
+            raise FormatError(f"{path}: smpl_poses has {len(poses)} frames but smpl_trans "
+                              f"{len(trans)}")
+        scaling = 1.0
+        if data.get("smpl_scaling") is not None:
+            try:
+                s = np.ravel(np.asarray(data["smpl_scaling"], dtype=np.float64))
+            except (TypeError, ValueError):
+                raise FormatError(f"{path}: 'smpl_scaling' is not a number") from None
+            if s.size != 1:
+                raise FormatError(f"{path}: 'smpl_scaling' must be one number, got shape "
+                                  f"{np.shape(data['smpl_scaling'])}")
+            scaling = float(s[0])
+            if not (np.isfinite(scaling) and scaling > 0):
+                raise FormatError(f"{path}: smpl_scaling must be positive, got {scaling}")
+        joints = forward_kinematics(poses, trans / scaling)
+        meta.update(format="smpl", smpl_scaling=scaling, skeleton="smpl24")
+    else:
+        key = next((k for k in ("keypoints3d_optim", "keypoints3d") if k in data), None)
+        if key is None:
+            raise FormatError(f"{path}: neither an AIST++ motion (smpl_poses, smpl_trans) nor "
+                              f"a keypoints3d file; keys: {sorted(map(str, data))}")
+        kp = _array(data, key, path, ((None, 17, 3),)) / 100.0  # centimetres -> metres
+        meta.update(format="keypoints3d", keypoints_key=key)
+        if keypoints == "coco17":
+            joints = kp
+            meta.update(skeleton="coco17", joint_names=list(COCO17_NAMES))
+        else:
+            joints, how = _coco_to_smpl24(kp)
+            meta.update(skeleton="smpl24", estimated=how,
+                        note="estimated from COCO-17 keypoints; approximate")
+    if len(joints) == 0:
+        raise FormatError(f"{path}: zero frames")
+    try:
+        dance = Dance(joints=joints, fps=source_fps, genre=info.get("genre"),
+                      music=info.get("music"), name=path.stem, meta=meta)
+    except MotionError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+    return dance.on_floor() if on_floor else dance
+
+
+def _coco_to_smpl24(kp: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
+    """SMPL-24 estimated from COCO-17 (T, 17, 3) metres; see :func:`load_aist_pkl`."""
+    from .bvh import complete_smpl24
+
+    c = {n: kp[:, i] for i, n in enumerate(COCO17_NAMES)}
+    found = {n: c[n] for n in ("lhip", "rhip", "lknee", "rknee", "lankle", "rankle",
+                               "lshoulder", "rshoulder", "lelbow", "relbow", "lwrist", "rwrist")}
+    found["head"] = 0.5 * (c["lear"] + c["rear"])
+    # SMPL's neck sits 0.37 of the way from the shoulder midpoint to the head joint.
+    mid_sh = 0.5 * (c["lshoulder"] + c["rshoulder"])
+    found["neck"] = mid_sh + 0.37 * (found["head"] - mid_sh)
+    joints, how = complete_smpl24(found)
+    how = {"head": "mean of the ears", "neck": "shoulder midpoint -> head at 0.37", **how}
+    return joints, how
+
+
+# ============================================================================ corpus
+_SPLIT_FILES = {"train": "crossmodal_train.txt", "val": "crossmodal_val.txt",
+                "test": "crossmodal_test.txt"}
+
+
+def _read_list(path: Path) -> list[str]:
+    return [ln.strip().split(".")[0] for ln in path.read_text().splitlines() if ln.strip()]
+
+
+def _music_disjoint_split(music_ids: list[str], test_fraction: float, seed: int
+                          ) -> dict[str, str]:
+    """music id -> 'train'/'test', per genre, at least one test music for genres with two or
+    more; no music is in both splits."""
+    rng = random.Random(seed)
+    by_genre: dict[str, list[str]] = {}
+    for m in sorted(set(music_ids)):
+        by_genre.setdefault(m[1:3], []).append(m)
+    out = {}
+    for g, ms in sorted(by_genre.items()):
+        n_test = max(1, round(test_fraction * len(ms))) if len(ms) >= 2 else 0
+        test = set(rng.sample(ms, n_test))
+        out.update({m: "test" if m in test else "train" for m in ms})
+    return out
+
+
+def _find_music(music_dir: Path | None, music_id: str) -> Path | None:
+    if music_dir is None:
+        return None
+    for ext in (".wav", ".mp3", ".ogg", ".flac", ".WAV", ".MP3"):
+        p = music_dir / f"{music_id}{ext}"
+        if p.is_file():
+            return p
+    return None
+
+
+def build_aist_corpus(aist_root: str | Path, out_dir: str | Path,
+                      music_dir: str | Path | None = None, on_floor: bool = True,
+                      test_fraction: float = 0.2, seed: int = 0, progress: bool = False,
+                      ) -> Path:
+    """Make a corpus folder (SPEC section 8) from an AIST++ download.
+
+    Converts every ``motions/*.pkl`` under ``aist_root`` (skipping ``ignore_list.txt``) to
+    our ``.npz`` in ``out_dir/dances/`` (60 fps, metres, y-up, on the floor unless
+    ``on_floor=False``), pairs it with its music file ``<music id>.wav`` (or .mp3/.ogg/.flac)
+    and writes ``out_dir/corpus.json``.
+
+    Splits: with ``splits/crossmodal_{train,val,test}.txt`` (the official AIST++ music-disjoint
+    splits) present, they are used and sequences in none of them are left out (AIST++ drops
+    them because they share music with the test set). Otherwise music ids are split per genre,
+    ``test_fraction`` of them to test, by ``seed``: no music in both splits.
+
+    Parameters
+    ----------
+    aist_root : str or Path
+        The AIST++ annotations folder (holding ``motions/``).
+    out_dir : str or Path
+        Where the corpus goes.
+    music_dir : str or Path, optional
+        The AIST Dance DB music folder (``mBR0.wav`` ...); default: ``aist_root/music``,
+        ``aist_root/wav`` or ``aist_root/musics`` if one exists. Without one, clips have no
+        music (fine for the tokenizer, not for music-to-dance training).
+    on_floor, test_fraction, seed, progress
+        See above; ``progress`` shows a tqdm bar.
+
+    Returns
+    -------
+    Path
+        ``out_dir/corpus.json``. Its top level records the source, the split used and the
+        files skipped (with the reason), clip extras the music id, situation, dancer,
+        choreography and source file.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``aist_root`` or ``music_dir`` does not exist, or there is no ``motions/*.pkl``.
+    """
+    from .datasets import Clip, write_corpus
+    from .formats import save_npz
+
+    root = Path(aist_root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such folder (the AIST++ annotations folder, "
+                                "holding motions/)")
+    motion_dir = root / "motions" if (root / "motions").is_dir() else root
+    files = sorted(motion_dir.glob("*.pkl"))
+    if not files:
+        raise FileNotFoundError(f"{root}: no motions/*.pkl (download the AIST++ annotations "
+                                "from google.github.io/aistplusplus_dataset; see docs/data.md)")
+    if music_dir is not None:
+        music = Path(music_dir)
+        if not music.is_dir():
+            raise FileNotFoundError(f"{music}: no such music folder")
+    else:
+        music = next((root / n for n in ("music", "wav", "musics", "audio")
+                      if (root / n).is_dir()), None)
+    ignore = set(_read_list(root / "ignore_list.txt")) if (root / "ignore_list.txt").is_file() \
+        else set()
+    split_dir = root / "splits"
+    official = all((split_dir / f).is_file() for f in _SPLIT_FILES.values())
+    split_of: dict[str, str] = {}
+    if official:
+        for split, f in _SPLIT_FILES.items():
+            split_of.update({n: split for n in _read_list(split_dir / f)})
+        split_source = "official AIST++ crossmodal splits"
+    else:
+        ids = []
+        for f in files:
+            try:
+                ids.append(parse_aist_name(f)["music"])
+            except ValueError:
+                pass
+        by_music = _music_disjoint_split(ids, test_fraction, seed)
+        split_source = f"music-disjoint, {test_fraction:g} of each genre's music to test, seed {seed}"
+
+    out = Path(out_dir)
+    (out / "dances").mkdir(parents=True, exist_ok=True)
+    clips: list[Clip] = []
+    skipped: list[dict[str, str]] = []
+    it = files
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(files, desc="AIST++ motions", unit="file")
+    for f in it:
+        name = f.stem
+        if name in ignore:
+            skipped.append({"file": f.name, "reason": "in ignore_list.txt"})
+            continue
+        try:
+            info = parse_aist_name(name)
+        except ValueError as exc:
+            skipped.append({"file": f.name, "reason": str(exc)})
+            continue
+        split = split_of.get(name) if official else by_music.get(info["music"], "train")
+        if split is None:
+            skipped.append({"file": f.name, "reason": "in no official split (shares music "
+                                                      "with the test set)"})
+            continue
+        try:
+            dance = load_aist_pkl(f, on_floor=on_floor)
+        except (FormatError, OSError) as exc:
+            skipped.append({"file": f.name, "reason": str(exc)})
+            continue
+        wav = _find_music(music, info["music"])
+        if music is not None and wav is None:
+            skipped.append({"file": f.name, "reason": f"no music file {info['music']}.wav in "
+                                                      f"{music}"})
+            continue
+        dest = save_npz(dance, out / "dances" / f"{name}.npz")
+        clips.append(Clip(name=name, dance=dest, music=wav, genre=info["genre"], split=split,
+                          extra={"music_id": info["music"], "situation": info["situation"],
+                                 "dancer": info["dancer"], "choreography": info["choreography"],
+                                 "n_frames": dance.n_frames, "fps": dance.fps,
+                                 "source": str(f)}))
+    return write_corpus(out, clips, source="AIST++", aist_root=str(root),
+                        music_dir=str(music) if music else None, split_source=split_source,
+                        fps=FPS, on_floor=on_floor, genres=AIST_GENRES, skipped=skipped)
+
+
+# ============================================================================ command line
+def register_cli(subparsers: Any) -> None:
+    """Add ``rdkit-dance aist-corpus AIST_ROOT --out DIR [--music DIR]``."""
+    p = subparsers.add_parser(
+        "aist-corpus", help="make a corpus folder from an AIST++ download",
+        description="Convert AIST++ motions/*.pkl to .npz dances paired with their music and "
+                    "write corpus.json (official music-disjoint splits if splits/ is there).")
+    p.add_argument("aist_root", metavar="AIST_ROOT", help="AIST++ annotations folder (motions/)")
+    p.add_argument("--out", required=True, metavar="DIR", help="corpus folder to write")
+    p.add_argument("--music", metavar="DIR", default=None,
+                   help="AIST Dance DB music folder (mBR0.wav ...); default AIST_ROOT/music")
+    p.add_argument("--keep-height", action="store_true",
+                   help="keep AIST++'s vertical offset instead of putting dancers on y = 0")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fallback split")
+    p.set_defaults(func=_cli_corpus)
+
+
+def _cli_corpus(args: Any) -> int:
+    from .datasets import load_corpus
+
+    path = build_aist_corpus(args.aist_root, args.out, music_dir=args.music,
+                             on_floor=not args.keep_height, seed=args.seed, progress=True)
+    corpus = load_corpus(path.parent, check_files=False)
+    counts = {s: len(corpus.split(s)) for s in ("train", "val", "test")}
+    print(f"wrote {path}: {len(corpus)} clips ({', '.join(f'{k} {v}' for k, v in counts.items())}), "
+          f"genres {' '.join(corpus.genres)}; split: {corpus.info.get('split_source')}")
+    skipped = corpus.info.get("skipped") or []
+    if skipped:
+        print(f"skipped {len(skipped)} files, e.g. {skipped[0]['file']}: {skipped[0]['reason']}")
+    if not corpus.info.get("music_dir"):
+        print("note: no music folder found; clips have no music (pass --music DIR)")
+    return 0
