@@ -131,6 +131,7 @@ def style_features(joints: np.ndarray, fps: float = FPS) -> np.ndarray:
         second). Root-relative so the same move anywhere on the floor looks the same
         (SPEC section 3); velocities because genre is as much about tempo and energy as pose.
     """
+    joints = np.asarray(joints, dtype=np.float64)   # float64: velocities amplify rounding
     rel = joints - joints[:, :1]
     vel = np.zeros_like(rel)
     if len(rel) > 1:
