@@ -30,7 +30,7 @@ import io
 import os
 import subprocess
 import sys
-import tempfile
+import uuid
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -742,15 +742,11 @@ def _atomic_path(path: str | Path) -> Iterator[Path]:
         raise IsADirectoryError(f"{path}: is a directory, expected an output file name")
     if not path.parent.exists():
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    tmp = Path(tmp)
+    # A unique hidden name beside the target (same file system, so the rename is atomic);
+    # the writer creates it with ordinary permissions.
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
     try:
         yield tmp
-        # mkstemp makes the file private (0600); give it the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
