@@ -143,7 +143,6 @@ def test_plot_beats_vs_speed_given_motion_beats_and_dance_input():
         viz.plot_beats_vs_speed(d, None, units="beats")
 
 
-@pytest.mark.filterwarnings("ignore:Animation was deleted without rendering")
 def test_animate_matplotlib_moves_the_figures():
     from matplotlib.animation import FuncAnimation
 
@@ -160,5 +159,6 @@ def test_animate_matplotlib_moves_the_figures():
     assert "<img" in html or "img id" in html or "data:image" in html
     anim_cap = viz.animate_matplotlib(a, every=1, max_frames=7)
     assert len(list(anim_cap.new_frame_seq())) == 7
+    assert anim_cap.to_jshtml().count("frames[") >= 7  # one embedded image per frame
     with pytest.raises(ValueError, match="every"):
         viz.animate_matplotlib(a, every=0)
