@@ -19,6 +19,7 @@ _COMMAND_MODULES = [
     "rdkit_dance.audio",
     "rdkit_dance.metrics",
     "rdkit_dance.graph",
+    "rdkit_dance.aist",
 ]
 
 
