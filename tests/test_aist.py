@@ -314,3 +314,13 @@ def test_cli_aist_corpus(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "clips (train" in out and "genres BR HO" in out and "skipped 2 files" in out
     assert (tmp_path / "out" / "corpus.json").is_file()
+
+
+def test_cli_main_reports_bad_input_in_one_line(tmp_path, capsys):
+    from rdkit_dance import cli
+
+    assert "rdkit_dance.aist" in cli._COMMAND_MODULES
+    rc = cli.main(["aist-corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith("rdkit-dance aist-corpus: error: ")
+    assert "no such folder" in err and "Traceback" not in err
