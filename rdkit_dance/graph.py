@@ -759,9 +759,12 @@ def _code_space(graph: TransitionGraph, code_vectors: Callable) -> np.ndarray:
 
 
 def _sample(rng: np.random.Generator, w: np.ndarray) -> tuple[int, float]:
-    p = w / w.sum()
-    i = int(rng.choice(len(p), p=p))
-    return i, float(p[i])
+    """Index drawn with probability proportional to ``w`` (one uniform draw: inverse CDF),
+    and that probability."""
+    c = np.cumsum(w)
+    i = int(np.searchsorted(c, rng.random() * c[-1], side="right"))
+    i = min(i, len(w) - 1)
+    return i, float(w[i] / c[-1])
 
 
 def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature: float = 1.0,
@@ -1062,8 +1065,8 @@ def _recover_level(graph: TransitionGraph, true_poses, generator, true_beats, cl
             "nodes": len(labels),
             "true_edges": int(true.sum()),
             "learned_edges": int(learned.sum()),
-            "edge_precision": tp / learned.sum() if learned.sum() else 0.0,
-            "edge_recall": tp / true.sum() if true.sum() else 0.0,
+            "edge_precision": float(tp / learned.sum()) if learned.sum() else 0.0,
+            "edge_recall": float(tp / true.sum()) if true.sum() else 0.0,
             "rows_covered": float(rows.mean()) if len(rows) else 0.0,
             "tv_distance": float(0.5 * np.abs(P - T)[rows].sum(1).mean()) if rows.any() else 1.0,
             "mean_abs_diff": float(np.abs(P - T)[rows].mean()) if rows.any() else 1.0,
@@ -1201,7 +1204,7 @@ def _clip_beats(clip: Any, dance: Any, beats: str) -> np.ndarray:
         if f is None:
             raise GraphError(f"clip {clip.name!r}: no true beats in the manifest or the dance "
                              "file; use beats='librosa'")
-        return f
+        return f[f < dance.n_frames]     # beats after the dance ends carry no key motion
     if beats == "dance":
         if dance.beat_frames is None:
             raise GraphError(f"clip {clip.name!r}: the dance file has no beat_frames")
@@ -1301,10 +1304,11 @@ def oracle_codes(corpus: Any) -> Callable[[Any, Any], tuple[np.ndarray, np.ndarr
 
 
 def load_generator_graph(corpus: Any) -> dict[str, tuple[list[int], np.ndarray]]:
-    """The sample corpus's true key-pose chains: ``{genre: (pose ids, T (K, K))}``.
+    """The sample corpus's true key-pose chains: ``{genre: (key pose names, T (K, K))}``.
 
     Reads ``generator_graph.json`` in the corpus folder (written by
-    :func:`rdkit_dance.synth.make_corpus`).
+    :func:`rdkit_dance.synth.make_corpus`: ``{"styles": {style: {"key_poses": [names],
+    "transition": K x K}}}``); ``T[i, j]`` = P(pose j next | pose i now).
     """
     corpus = _as_corpus(corpus)
     path = Path(corpus.root) / "generator_graph.json"
@@ -1313,16 +1317,18 @@ def load_generator_graph(corpus: Any) -> dict[str, tuple[list[int], np.ndarray]]
                          "by `rdkit-dance synth` knows its true key-pose chain)")
     try:
         data = json.loads(path.read_text())
-        styles = data.get("styles", data)
         out = {}
-        for genre, s in styles.items():
-            T = np.asarray(s.get("transition_matrix", s.get("matrix")), dtype=np.float64)
-            poses = s.get("pose_ids", s.get("poses", list(range(len(T)))))
-            if poses and not isinstance(poses[0], (int, np.integer)):
-                poses = list(range(len(poses)))
-            out[str(genre)] = ([int(p) for p in poses], T)
-    except (json.JSONDecodeError, AttributeError, TypeError, ValueError) as exc:
-        raise GraphError(f"{path}: malformed generator graph ({exc})") from None
+        for genre, s in data["styles"].items():
+            T = np.asarray(s["transition"], dtype=np.float64)
+            names = [str(n) for n in s["key_poses"]]
+            if T.shape != (len(names), len(names)):
+                raise ValueError(f"style {genre!r}: transition has shape {T.shape} for "
+                                 f"{len(names)} key poses")
+            out[str(genre)] = (names, T)
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, AttributeError, TypeError,
+            ValueError) as exc:
+        raise GraphError(f"{path}: malformed generator graph ({type(exc).__name__}: {exc})") \
+            from None
     return out
 
 
@@ -1330,16 +1336,20 @@ def recovery(graph: TransitionGraph, corpus: Any, min_count: int = 1) -> dict:
     """:func:`recovery_from_arrays` with the true key poses, beats and generator chain read
     from a sample-corpus folder (its manifest and ``generator_graph.json``)."""
     corpus = _as_corpus(corpus)
+    gen = load_generator_graph(corpus)
     poses, beats = {}, {}
     for clip in corpus.clips:
         p, b = _clip_truth(clip)
-        if p is not None:
-            poses[clip.name] = p
-            if b is not None:
-                beats[clip.name] = b
+        if p is None or clip.genre not in gen:
+            continue
+        names = gen[clip.genre][0]
+        # The manifest keeps key pose indices (into the style's key_poses); label by name.
+        poses[clip.name] = [names[int(i)] if not isinstance(i, str) else i for i in p]
+        if b is not None:
+            beats[clip.name] = b[:len(p)]
     if not poses:
         raise GraphError(f"{corpus.root}: the manifest keeps no true key poses")
-    return recovery_from_arrays(graph, poses, load_generator_graph(corpus), beats or None,
+    return recovery_from_arrays(graph, poses, gen, beats or None,
                                 {c.name: c.genre for c in corpus.clips}, min_count)
 
 
