@@ -379,9 +379,10 @@ def _waltz() -> dict[str, np.ndarray]:
                           rarm=Arm(raise_=92, forward=-15, elbow=15),
                           lleg=Leg(flex=12, out=8, turn=15, knee=2, point=15),
                           rleg=Leg(flex=-12, out=6, turn=10, knee=5, point=20)),
-        "rise_sway": pose(side=12, larm=fl, rarm=fr, **up,
-                          lleg=Leg(out=8, turn=8, knee=2, point=16),
-                          rleg=Leg(out=10, turn=8, knee=4, point=16)),
+        "rise_sway": pose(side=16, lean=-8, nod=-15, look=-15, larm=fl,
+                          rarm=Arm(raise_=60, forward=45, elbow=60),
+                          lleg=Leg(flex=-8, out=8, turn=8, knee=2, point=18),
+                          rleg=Leg(flex=10, out=10, turn=8, knee=4, point=14)),
         # count 3: close the feet, high
         "close_high": pose(larm=fl, rarm=fr, **up, lleg=Leg(out=1, turn=5, knee=0, point=25),
                            rleg=Leg(out=1, turn=5, knee=0, point=25)),
@@ -836,12 +837,13 @@ def synth_dance(style: str, beat_times: np.ndarray, n_frames: int, seed: int = 0
     off[:, _J["linshoulder"], 2] += 0.5 * breath
     off[:, _J["rinshoulder"], 2] -= 0.5 * breath
     if feel.hit:
-        # The pop: a fast contraction peaking 50 ms after the beat, zero on the beat itself.
+        # The pop: a fast contraction peaking 60 ms after the beat; it starts from rest on
+        # the beat itself, so the key pose is still a speed minimum (a motion beat).
         since = np.clip(t_sec - bf[np.clip(np.searchsorted(bf, np.arange(n_frames), "right") - 1,
                                            0, n - 1)] / fps, 0.0, None)
         since[np.arange(n_frames) < bf[0]] = 10.0
-        tau = 0.05
-        h = np.radians(feel.hit) * (since / tau) * np.exp(1.0 - since / tau)
+        tau = 0.06
+        h = np.radians(feel.hit) * (since / tau) ** 2 * np.exp(2.0 - 2.0 * since / tau)
         off[:, _J["chest"], 0] -= h
         off[:, _J["neck"], 0] += 0.5 * h
         off[:, _J["linshoulder"], 2] += 0.6 * h
