@@ -187,11 +187,13 @@ def safe_load_pickle(path: str | Path) -> Any:
         msg = str(exc)
         if msg.startswith("refusing"):
             raise FormatError(f"{path}: unsafe pickle, {msg}") from None
-        raise FormatError(f"{path}: not a readable pickle ({msg})") from None
+        raise FormatError(f"{path}: not a readable pickle ({msg}); AIST++ files are "
+                          "pickled dicts of numpy arrays") from None
     except (EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
             OverflowError, MemoryError, UnicodeDecodeError) as exc:
         raise FormatError(f"{path}: not a readable pickle ({type(exc).__name__}: "
-                          f"{str(exc)[:200] or 'truncated?'})") from None
+                          f"{str(exc)[:200] or 'truncated?'}); AIST++ files are pickled dicts "
+                          "of numpy arrays") from None
 
 
 # ============================================================================ reading

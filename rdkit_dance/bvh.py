@@ -692,11 +692,11 @@ def _map_bvh(bvh: BvhData, pos: np.ndarray, mapping: str | Mapping[str, str]
         if unknown:
             raise FormatError(f"{bvh.path}: mapping names unknown SMPL-24 joints "
                               f"{unknown}; known: {', '.join(JOINT_NAMES)}")
-        profile, _ = detect_profile([bvh.names[i] for i in real])
+        profile, score = detect_profile([bvh.names[i] for i in real])
     elif mapping == "auto":
-        profile, _ = detect_profile([bvh.names[i] for i in real])
+        profile, score = detect_profile([bvh.names[i] for i in real])
     elif mapping in PROFILES:
-        profile = mapping
+        profile, score = mapping, 1
     else:
         raise FormatError(f"mapping must be 'auto', 'none', one of {sorted(PROFILES)} or a "
                           f"dict {{smpl_joint: bvh_joint}}; got {mapping!r}")
@@ -743,7 +743,9 @@ def _map_bvh(bvh: BvhData, pos: np.ndarray, mapping: str | Mapping[str, str]
     try:
         joints, filled = complete_smpl24(found, extra)
     except FormatError as exc:
-        raise FormatError(f"{bvh.path}: {exc} (skeleton looks like {profile!r}; pass "
+        looks = (f"skeleton looks like {profile!r}" if score > 0 else
+                 f"no joint name matches a known skeleton ({', '.join(PROFILES)})")
+        raise FormatError(f"{bvh.path}: {exc} ({looks}; pass "
                           "mapping={'lknee': 'YourKneeJoint', ...})") from None
     how.update(filled)
     return joints, profile, how

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .motion import Dance, MotionError
+from .motion import Dance, MotionError, validate_joints
 
 __all__ = ["load_dance", "save_dance", "FormatError", "NPZ_FORMAT_VERSION"]
 
@@ -70,10 +70,19 @@ def _json_default(o: Any) -> Any:
 def load_npz(path: str | Path) -> Dance:
     """Read our ``.npz`` dance (no pickles are ever loaded: ``allow_pickle=False``)."""
     path = Path(path)
+    if path.is_file() and not zipfile.is_zipfile(path):
+        raise FormatError(f"{path}: not a readable .npz dance (not a zip archive; an .npz "
+                          "is written by Dance.save or numpy.savez)")
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise FormatError(f"{path}: not a readable .npz dance (it holds a pickled object "
+                              "array; dances are plain arrays and pickles are never "
+                              "loaded)") from None
+        raise FormatError(f"{path}: not a readable .npz dance ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise FormatError(f"{path}: not a readable .npz dance ({exc})") from None
     if "joints" not in data:
         raise FormatError(f"{path}: no 'joints' array (keys: {sorted(data)})")
@@ -81,6 +90,11 @@ def load_npz(path: str | Path) -> Dance:
     if version > NPZ_FORMAT_VERSION:
         raise FormatError(f"{path}: written by a newer rdkit_dance (format {version}, "
                           f"this one reads up to {NPZ_FORMAT_VERSION}); upgrade rdkit_dance")
+    # Validate here so messages name the file once (Dance would prefix its own name too).
+    try:
+        data["joints"] = validate_joints(data["joints"], num_joints=None, name=str(path))
+    except MotionError as exc:
+        raise FormatError(str(exc)) from None
     fields: dict[str, Any] = {"joints": data["joints"],
                               "fps": float(data["fps"]) if "fps" in data else 60.0}
     for k in _INT_FIELDS:

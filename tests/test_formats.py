@@ -70,7 +70,8 @@ BAD = [
      r"unknown dance format '\.txt' \(use \.npz, \.pkl or \.bvh\)"),
     ("corrupt npz", "d.npz", b"PK\x03\x04 not really a zip", FormatError,
      r"not a readable \.npz dance"),
-    ("text as npz", "d.npz", b"hello", FormatError, r"not a readable \.npz dance"),
+    ("text as npz", "d.npz", b"hello", FormatError,
+     r"not a readable \.npz dance \(not a zip archive"),
 ]
 
 
@@ -104,7 +105,7 @@ def test_npz_with_nan_or_bad_shape(tmp_path):
     j = np.zeros((4, 24, 3), np.float32)
     j[2, 5, 0] = np.nan
     np.savez(tmp_path / "nan.npz", joints=j)
-    with pytest.raises(FormatError, match=r"nan\.npz: .*NaN/inf values, first at frame 2"):
+    with pytest.raises(FormatError, match=r"nan\.npz: 1 NaN/inf values, first at frame 2"):
         load_dance(tmp_path / "nan.npz")
     np.savez(tmp_path / "flat.npz", joints=np.zeros((4, 5)))
     with pytest.raises(FormatError, match=r"expected shape \(T, J, 3\), got \(4, 5\)"):
@@ -115,7 +116,7 @@ def test_npz_never_unpickles(tmp_path):
     """An .npz holding a pickled object array is refused (np.load(allow_pickle=False))."""
     np.savez(tmp_path / "obj.npz", joints=np.zeros((3, 24, 3)),
              meta=np.array([{"evil": 1}], dtype=object))
-    with pytest.raises(FormatError, match="not a readable .npz dance"):
+    with pytest.raises(FormatError, match="holds a pickled object array; .* never loaded"):
         load_dance(tmp_path / "obj.npz")
 
 
