@@ -194,7 +194,7 @@ _RIGHT = {right for _, right in LEFT_RIGHT_PAIRS}
 
 #: Soft colours (RGB 0-255): the dancer's left, right and centre, and the head.
 COLORS = {"left": (95, 145, 220), "right": (232, 128, 102), "center": (205, 198, 188),
-          "head": (226, 205, 180), "floor": (246, 246, 244), "grid": (208, 210, 214),
+          "head": (226, 205, 180), "floor": (236, 235, 231), "grid": (196, 200, 206),
           "shadow": (206, 206, 206), "trail": (150, 120, 200),
           "background_top": (214, 226, 240), "background": (250, 250, 252)}
 
@@ -540,8 +540,10 @@ class DanceScene:
             else:
                 floor_pts, margin = joints, 1.0
             plane, grid = floor_mesh(floor_pts, margin=margin, height=self._floor_y)
-            p.add_mesh(plane, color=np.array(COLORS["floor"]) / 255, ambient=0.6,
-                       diffuse=0.4, specular=0.0, name="floor")
+            # Unlit: a flat floor looks the same lit or not, and llvmpipe's lit shader on a
+            # quad filling half the image costs ~20% of the frame.
+            p.add_mesh(plane, color=np.array(COLORS["floor"]) / 255, lighting=False,
+                       name="floor")
             p.add_mesh(grid, color=np.array(COLORS["grid"]) / 255, line_width=1,
                        lighting=False, name="grid")
         self.shadow = None

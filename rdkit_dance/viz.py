@@ -121,12 +121,19 @@ class _PoseArtists:
         return [self.bones, self.joints, self.head]
 
 
+def _floor_height(joints: np.ndarray) -> float:
+    """The floor's y: 0, unless the joints go below it (root-relative joints, whose feet are
+    near -1.1 m); then the lowest joint."""
+    low = float(np.min(joints[..., 1]))
+    return 0.0 if low > -0.05 else low
+
+
 def _limits(joints: np.ndarray, view: str, margin: float = 0.15) -> np.ndarray:
-    """Plot limits [[lo, hi] per plot axis] covering all frames, equal spans (equal aspect)."""
+    """Plot limits [[lo, hi] per plot axis] covering all frames (a cube for '3d')."""
     p = _to_plot(joints.reshape(-1, NUM_JOINTS, 3), view).reshape(-1, 3 if view == "3d" else 2)
     lo, hi = p.min(0), p.max(0)
     if view != "3d":
-        lo[1] = min(lo[1], 0.0)  # keep the floor (y = 0) in the picture
+        lo[1] = min(lo[1], _floor_height(joints))  # keep the floor in the picture
     if view == "3d":  # a cube: matplotlib 3-D has no equal-aspect data limits of its own
         centre, half = (lo + hi) / 2, (hi - lo).max() / 2 + margin
         return np.stack([centre - half, centre + half], axis=1)
@@ -134,7 +141,8 @@ def _limits(joints: np.ndarray, view: str, margin: float = 0.15) -> np.ndarray:
     return np.stack([lo - margin, hi + margin], axis=1)
 
 
-def _setup_axes(ax, lim: np.ndarray, view: str, floor: bool, axis_off: bool) -> None:
+def _setup_axes(ax, lim: np.ndarray, view: str, floor: bool, axis_off: bool,
+                floor_y: float = 0.0) -> None:
     if view == "3d":
         ax.set_xlim(*lim[0])
         ax.set_ylim(*lim[1])
@@ -151,7 +159,7 @@ def _setup_axes(ax, lim: np.ndarray, view: str, floor: bool, axis_off: bool) -> 
     ax.set_ylim(*lim[1])
     ax.set_aspect("equal")
     if floor:
-        ax.axhline(0.0, color="#c8c8c8", lw=1, zorder=1)
+        ax.axhline(floor_y, color="#c8c8c8", lw=1, zorder=1)
     if axis_off:
         ax.set_axis_off()
     else:
@@ -211,7 +219,7 @@ def plot_pose(joints_frame: np.ndarray, ax=None, color: Any = None, view: str = 
         raise ValueError(f"view={view!r} needs a {'3-D' if view == '3d' else '2-D'} axes; "
                          f"got a {getattr(ax, 'name', '?')!r} axes")
     _PoseArtists(ax, joints, view, color=color, linewidth=linewidth)
-    _setup_axes(ax, _limits(joints, view), view, floor, axis_off)
+    _setup_axes(ax, _limits(joints, view), view, floor, axis_off, _floor_height(joints))
     if title:
         ax.set_title(title, fontsize=10)
     return ax
@@ -274,7 +282,7 @@ def pose_strip(joints: Any, frames: Sequence[int], view: str = "front",
     for c, (f, pose) in enumerate(zip(frames, sel)):
         ax = fig.add_subplot(1, n, c + 1, projection="3d" if view == "3d" else None)
         _PoseArtists(ax, pose, view, color=color)
-        _setup_axes(ax, lim, view, floor=True, axis_off=True)
+        _setup_axes(ax, lim, view, floor=True, axis_off=True, floor_y=_floor_height(sel))
         ax.set_title(titles[c] if titles is not None else f"t = {f / fps:.2f} s", fontsize=9)
     fig.tight_layout()
     return fig
@@ -340,13 +348,14 @@ def plot_dance_frames(dances: Any, frames: Sequence[int], titles: Sequence[str] 
         for s in sel:
             s[..., [0, 2]] -= s[:, :1, [0, 2]]
     lim = _limits(np.concatenate(sel), view)
+    floor_y = _floor_height(np.concatenate(sel))
     fig = plt.figure(figsize=figsize or (1.8 * cols + 0.8, 2.6 * rows + 0.3))
     for r in range(rows):
         for c in range(cols):
             ax = fig.add_subplot(rows, cols, r * cols + c + 1,
                                  projection="3d" if view == "3d" else None)
             _PoseArtists(ax, sel[r][c], view)
-            _setup_axes(ax, lim, view, floor=True, axis_off=view == "3d")
+            _setup_axes(ax, lim, view, floor=True, axis_off=view == "3d", floor_y=floor_y)
             if view != "3d":  # a frameless panel that still carries the row label
                 ax.set_xticks([])
                 ax.set_yticks([])
@@ -546,7 +555,8 @@ def animate_matplotlib(dances_or_joints: Any, fps: float | None = None, every: i
     for c, (a, name) in enumerate(zip(arrays, names)):
         ax = fig.add_subplot(1, n, c + 1, projection="3d" if view == "3d" else None)
         art = _PoseArtists(ax, a[0], view)
-        _setup_axes(ax, _limits(a, view), view, floor=True, axis_off=True)
+        _setup_axes(ax, _limits(a, view), view, floor=True, axis_off=True,
+                    floor_y=_floor_height(a))
         ax.set_title(name if (titles is not None or n > 1 or isinstance(items[c], Dance)
                               and items[c].name) else "", fontsize=9)
         panels.append((a, art))

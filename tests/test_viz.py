@@ -162,3 +162,17 @@ def test_animate_matplotlib_moves_the_figures():
     assert anim_cap.to_jshtml().count("frames[") >= 7  # one embedded image per frame
     with pytest.raises(ValueError, match="every"):
         viz.animate_matplotlib(a, every=0)
+
+
+def test_floor_line_sits_under_the_feet():
+    # Joints on the floor: the floor is y = 0. Root-relative or rest-pose joints (feet near
+    # -1.2 m): the floor goes under the lowest joint, not through the waist.
+    on_floor = rest_pose()
+    on_floor[:, 1] -= on_floor[:, 1].min()
+    for joints, floor_y in [(on_floor, 0.0), (rest_pose(), rest_pose()[:, 1].min())]:
+        ax = viz.plot_pose(joints)
+        floor = [ln for ln in ax.get_lines() if len(ln.get_ydata()) == 2
+                 and ln.get_ydata()[0] == ln.get_ydata()[1]]
+        assert len(floor) == 1
+        assert floor[0].get_ydata()[0] == pytest.approx(floor_y)
+        assert ax.get_ylim()[0] < floor_y

@@ -1,0 +1,110 @@
+"""Rendering and export speed of rdkit_dance.animate on this machine's off-screen OpenGL.
+
+A procedural dance with its music (``rdkit_dance.synth.make_clip``, house style, 120 BPM) of
+``--seconds`` seconds is exported as an MP4 with the music (640x480, 30 fps), as a GIF
+(480x360, 15 fps, first 10 s), and shown in the notebook player; the script prints seconds
+per stage, milliseconds per frame and the real-time factor (seconds of dance per second of
+work). Figures go in docs/animation.md with the command.
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_animate.py               # 30 s dance
+    OMP_NUM_THREADS=1 python benchmarks/bench_animate.py --seconds 10 --size 1280 720
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from rdkit_dance import animate  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="dance length, s")
+    ap.add_argument("--size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
+    ap.add_argument("--fps", type=float, default=30.0, help="video frame rate")
+    args = ap.parse_args(argv)
+
+    import soundfile as sf
+
+    from rdkit_dance.synth import make_clip
+
+    tempo = 120.0
+    n_beats = int(round(args.seconds * tempo / 60))
+    t0 = time.perf_counter()
+    dance, track, _ = make_clip("house", tempo, n_beats, seed=0)
+    t_make = time.perf_counter() - t0
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {load:.1f} at start")
+    print(f"dance: {dance.n_frames} frames ({dance.duration:.1f} s at {dance.fps:g} fps), "
+          f"made in {t_make:.1f} s")
+
+    t0 = time.perf_counter()
+    animate.check_rendering()
+    print(f"check_rendering (subprocess probe): {time.perf_counter() - t0:.2f} s")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        music = Path(tmp) / "music.wav"
+        sf.write(music, track.y, track.sr)
+        n_video = len(animate._frame_indices(dance.n_frames, dance.fps, args.fps))
+
+        # Rendering alone: one scene, every video frame.
+        with animate.DanceScene(dance, size=args.size, trail=True) as scene:
+            t0 = time.perf_counter()
+            scene.render(0)
+            t_first = time.perf_counter() - t0
+            idx = animate._frame_indices(dance.n_frames, dance.fps, args.fps)
+            t0 = time.perf_counter()
+            for i in idx[1:]:
+                scene.render(int(i))
+            t_render = time.perf_counter() - t0
+        ms_frame = 1000 * t_render / max(len(idx) - 1, 1)
+        print(f"render only, {args.size[0]}x{args.size[1]}: {ms_frame:.1f} ms/frame "
+              f"(first frame {t_first:.2f} s)")
+
+        t0 = time.perf_counter()
+        animate.write_mp4(dance, Path(tmp) / "d.mp4", music=music, size=args.size, fps=args.fps)
+        t_mp4 = time.perf_counter() - t0
+        size_mb = (Path(tmp) / "d.mp4").stat().st_size / 1e6
+        print(f"write_mp4 with music, {n_video} frames at {args.fps:g} fps: {t_mp4:.1f} s "
+              f"({1000 * t_mp4 / n_video:.1f} ms/frame, {dance.duration / t_mp4:.2f}x real "
+              f"time, {size_mb:.1f} MB)")
+
+        short = dance.slice(0, min(dance.n_frames, int(10 * dance.fps)))
+        t0 = time.perf_counter()
+        animate.write_gif(short, Path(tmp) / "d.gif", size=(480, 360), fps=15)
+        t_gif = time.perf_counter() - t0
+        n_gif = len(animate._frame_indices(short.n_frames, short.fps, 15))
+        print(f"write_gif 480x360, {n_gif} frames at 15 fps: {t_gif:.1f} s "
+              f"({1000 * t_gif / n_gif:.1f} ms/frame, "
+              f"{(Path(tmp) / 'd.gif').stat().st_size / 1e6:.1f} MB)")
+
+        t0 = time.perf_counter()
+        player = animate.Player(dance, music=music, backend="static")
+        t_player = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        frames = range(4, 4 * 31, 4)
+        for f in frames:
+            player.show_frame(f)
+        t_show = (time.perf_counter() - t0) / len(frames)
+        player.close()
+        print(f"Player: built in {t_player:.2f} s; show_frame (render + PNG, 480x360) "
+              f"{1000 * t_show:.1f} ms")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average {load:.1f} at end")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
