@@ -58,7 +58,7 @@ __all__ = ["InterpolatorConfig", "PoseInterpolator", "InterpolatorError", "end_w
            "span_loss", "joint_attention_mask", "decode_spans", "plan_top_keys",
            "interpolate_dance", "load_interpolators", "train_interpolator", "train_on_codes",
            "spans_from_codes", "CodedClip", "code_corpus", "clip_beat_frames", "evaluate_spans",
-           "KVCache", "TOP_RATE", "BOTTOM_RATE", "register_train_cli"]
+           "KVCache", "plot_attention_mask", "plot_end_weight", "TOP_RATE", "BOTTOM_RATE", "register_train_cli"]
 
 #: Motion frames per top code and per bottom code at 60 fps (SPEC 3: 3.75 Hz and 15 Hz).
 TOP_RATE = 16
@@ -120,7 +120,7 @@ class InterpolatorConfig:
     alpha: float = 2.0
     attention: str = "joint"
     use_style: bool = True
-    steps: int = 1500
+    steps: int = 800
     batch_size: int = 64
     lr: float = 1e-3
 
@@ -160,10 +160,14 @@ class InterpolatorConfig:
     def preset(cls, name: str, **overrides: Any) -> "InterpolatorConfig":
         """``'tiny'`` (2 CPU cores, minutes) or ``'paper'`` (12 layers, 512 channels,
         8 heads of 64 since 512 is not divisible by the paper's 12; lr 3e-5 as in the paper).
-        Codebook sizes and ``style_dim`` come from the tokenizer and style encoder."""
+        Codebook sizes and ``style_dim`` come from the tokenizer and style encoder.
+
+        The top model gets half the bottom model's steps in ``tiny``: at 3.75 Hz a span between
+        beats has only 0-2 interior top codes, and more steps only overfit a small corpus."""
+        level = overrides.get("level", cls.level)
         presets = {
-            "tiny": dict(n_layer=2, n_head=4, n_embd=64, dropout=0.1, max_span=48, steps=1500,
-                         batch_size=64, lr=1e-3),
+            "tiny": dict(n_layer=2, n_head=4, n_embd=64, dropout=0.1, max_span=48,
+                         steps=400 if level == "top" else 800, batch_size=64, lr=1e-3),
             "paper": dict(n_layer=12, n_head=8, n_embd=512, dropout=0.1, max_span=128,
                           steps=100_000, batch_size=64, lr=3e-5),
         }
@@ -248,6 +252,62 @@ def joint_attention_mask(n_style: int, n_top: int, n_b: int, attention: str = "j
     else:
         raise ValueError(f"attention must be 'joint' or 'plain', got {attention!r}")
     return m
+
+
+def plot_attention_mask(n_style: int = 1, n_top: int = 3, n_b: int = 6,
+                        attention: str = "joint", ax: Any = None) -> Any:
+    """Draw :func:`joint_attention_mask` as the paper's figure 5: rows are queries, columns
+    keys, dark = may attend; the S / T / B blocks are outlined and labelled.
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    import matplotlib.pyplot as plt
+    m = joint_attention_mask(n_style, n_top, n_b, attention)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4, 4))
+    ax.imshow(m, cmap="Blues", vmin=0, vmax=1.3, interpolation="nearest")
+    labels = (["S"] * n_style + [f"T{i}" for i in range(n_top)] + ["p_start", "p_end"]
+              + [f"m{i}" for i in range(max(0, n_b - 2))])[:len(m)]
+    ax.set_xticks(range(len(m)), labels, rotation=90, fontsize=8)
+    ax.set_yticks(range(len(m)), labels, fontsize=8)
+    ax.set_xlabel("key (attended to)")
+    ax.set_ylabel("query")
+    edges = np.cumsum([0, n_style, n_top, n_b]) - 0.5
+    for e in edges[1:-1]:
+        ax.axhline(e, color="#d04030", lw=1.5)
+        ax.axvline(e, color="#d04030", lw=1.5)
+    blocks = [(name, (a + b) / 2) for name, a, b in
+              (("S", edges[0], edges[1]), ("T", edges[1], edges[2]), ("B", edges[2], edges[3]))
+              if b > a]
+    top = ax.secondary_xaxis("top")
+    top.set_xticks([c for _, c in blocks], [n for n, _ in blocks], color="#d04030",
+                   fontsize=11, fontweight="bold")
+    top.tick_params(length=0)
+    ax.set_title(f"{attention} attention" + (" (paper fig. 5)" if attention == "joint" else ""),
+                 fontsize=10)
+    return ax
+
+
+def plot_end_weight(alphas: Sequence[float] = (0.0, 1.0, 2.0, 3.0), ax: Any = None) -> Any:
+    """Plot the loss weighting ``f(x) = alpha x^2 - alpha x + 1`` (eq. 6) for some alphas.
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    import matplotlib.pyplot as plt
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4, 3))
+    x = np.linspace(0, 1, 101)
+    for a in alphas:
+        ax.plot(x, end_weight(x, a), label=f"alpha = {a:g}" + (" (paper)" if a == 2 else ""))
+    ax.set_xlabel("n / (N - 1): position in the span")
+    ax.set_ylabel("weight f(x) of the cross entropy")
+    ax.set_ylim(0, 1.1)
+    ax.legend(fontsize=8)
+    return ax
 
 
 # -- the network -------------------------------------------------------------------------------
@@ -1216,17 +1276,9 @@ def clip_beat_frames(clip: Any, dance: Any, fps: float = 60.0) -> np.ndarray:
 
 
 def _track_beats(music: Path) -> np.ndarray:
-    """Beat times (s) of a music file with the project's beat tracker (or plain librosa)."""
-    try:
-        from . import audio
-        if hasattr(audio, "beat_times"):
-            return np.asarray(audio.beat_times(music), dtype=np.float64)
-    except ImportError:
-        pass
-    import librosa
-    y, sr = librosa.load(str(music), sr=22050, mono=True)
-    _, beats = librosa.beat.beat_track(y=y, sr=sr, units="time")
-    return np.asarray(beats, dtype=np.float64)
+    """Beat times (s) of a music file with the project's beat tracker (SPEC 1)."""
+    from .audio import load_music
+    return np.asarray(load_music(music).beat_times, dtype=np.float64)
 
 
 def code_corpus(data_dir: str | Path, tokenizer: Any, style_encoder: Any = None

@@ -1,0 +1,179 @@
+"""Benchmark: the tiny style encoder and pose interpolators on the sample corpus (SPEC 5).
+
+Prints the figures recorded in ``docs/interpolator.md``:
+
+* wall-clock seconds to train the tiny style encoder and both interpolators (target: <= 5
+  minutes together on 2 CPU cores);
+* held-out token accuracy of the interior codes of a span (the ones the network decides; the
+  two key codes are forced) at both levels, greedy decoding from the key codes alone, against
+  the copy-the-nearest-endpoint baseline; near the ends (next to a key) vs in the middle;
+* the end-weighted loss (alpha = 2, paper eq. 6) against plain cross entropy (alpha = 0);
+* optionally (``--ablations``) the paper's Table 3 ablations: plain causal attention without
+  T -> B fusion, and no style vector;
+* decoding throughput, codes per second, with all held-out spans in one padded batch with the
+  key/value cache vs one span at a time.
+
+Usage::
+
+    python benchmarks/bench_interpolator.py                      # sample corpus, 2 threads
+    python benchmarks/bench_interpolator.py --data DIR --tokenizer DIR --ablations --json out.json
+
+Without ``--data`` the sample corpus is regenerated (``rdkit_dance.synth.make_corpus``) unless
+``data/samples`` holds a ``corpus.json``; without ``--tokenizer`` the bundled tiny tokenizer
+(``data/samples/bundle/tokenizer``) is used, or a tiny one is trained first (its time is not
+part of the target).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _corpus(args: argparse.Namespace, work: Path) -> Path:
+    if args.data:
+        return Path(args.data)
+    if (ROOT / "data" / "samples" / "corpus.json").is_file() and not args.fresh_corpus:
+        return ROOT / "data" / "samples"
+    from rdkit_dance.synth import make_corpus
+    out = work / "corpus"
+    make_corpus(out, n_clips=args.n_clips, seed=args.seed)
+    return out
+
+
+def _tokenizer(args: argparse.Namespace, data: Path, work: Path) -> tuple[Path, float | None]:
+    if args.tokenizer:
+        return Path(args.tokenizer), None
+    bundled = ROOT / "data" / "samples" / "bundle" / "tokenizer"
+    if (bundled / "tokenizer.pt").is_file():
+        return bundled, None
+    from rdkit_dance.train import train_tokenizer
+    t = time.perf_counter()
+    train_tokenizer(data, work / "tokenizer", preset="tiny", seed=args.seed, progress=False)
+    return work / "tokenizer", time.perf_counter() - t
+
+
+def _throughput(folder: Path, data: Path, tok_dir: Path, repeats: int) -> dict:
+    """Codes/s decoding every held-out bottom span: one padded batch vs one span at a time."""
+    import numpy as np
+
+    from rdkit_dance.interpolator import code_corpus, decode_spans, load_interpolators, spans_from_codes
+    from rdkit_dance.style import StyleEncoder
+    from rdkit_dance.vqvae import Tokenizer
+    _, bottom = load_interpolators(folder)
+    style = StyleEncoder.load(folder)
+    clips = [c for c in code_corpus(data, Tokenizer.load(tok_dir), style) if c.split == "test"]
+    spans, styles = [], []
+    for c in clips:
+        for sp in spans_from_codes(c.top_codes, c.bottom_codes, c.key_frames, "bottom",
+                                   max_span=bottom.config.max_span):
+            spans.append(sp)
+            styles.append(c.style)
+    args = ([s["codes"][0] for s in spans], [s["codes"][-1] for s in spans],
+            [len(s["codes"]) for s in spans])
+    kw = dict(style=np.stack(styles), tops=[s["top"] for s in spans],
+              offsets=[s["offset"] for s in spans])
+    generated = sum(max(0, n - 2) for n in args[2])
+    out = {"n_spans": len(spans), "generated_codes": generated}
+    for name, bs in (("batched", None), ("one_by_one", 1)):
+        best = float("inf")
+        for _ in range(repeats):
+            t = time.perf_counter()
+            decode_spans(bottom, *args, batch_size=bs, **kw)
+            best = min(best, time.perf_counter() - t)
+        out[f"{name}_seconds"] = round(best, 4)
+        out[f"{name}_codes_per_s"] = round(generated / best, 1)
+    out["speedup"] = round(out["one_by_one_seconds"] / out["batched_seconds"], 2)
+    return out
+
+
+def _row(name: str, m: dict) -> str:
+    def f(x):
+        return "  n/a" if x is None else f"{x:5.3f}"
+    g, b = m["bottom"]["greedy"], m["bottom"]["copy_endpoint"]
+    t = m["top"]["greedy"]
+    return (f"{name:<24} {f(g['interior'])}  {f(g['near_ends'])}  {f(g['middle'])}   "
+            f"{f(m['bottom']['teacher_forced']['interior'])}   {f(t['interior'])}   "
+            f"{f(b['interior'])}  {f(b['near_ends'])}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", help="corpus folder (default: the sample corpus)")
+    p.add_argument("--tokenizer", help="trained tokenizer folder (default: bundled / trained)")
+    p.add_argument("--out", help="work folder (default: a temporary one)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch threads (the target: 2 cores)")
+    p.add_argument("--n-clips", type=int, default=48, help="clips when regenerating the corpus")
+    p.add_argument("--fresh-corpus", action="store_true", help="regenerate even if data/samples exists")
+    p.add_argument("--ablations", action="store_true", help="also attention='plain' and no style")
+    p.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
+    p.add_argument("--json", help="write all figures here")
+    args = p.parse_args(argv)
+
+    import torch
+
+    from rdkit_dance.interpolator import train_interpolator
+    from rdkit_dance.style import train_style
+    torch.set_num_threads(args.threads)
+    work = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_interp_"))
+    work.mkdir(parents=True, exist_ok=True)
+    data = _corpus(args, work)
+    tok_dir, tok_seconds = _tokenizer(args, data, work)
+    print(f"corpus {data}; tokenizer {tok_dir}" +
+          (f" (trained here in {tok_seconds:.0f} s, not counted)" if tok_seconds else ""))
+
+    t = time.perf_counter()
+    train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False, progress=False)
+    style_s = time.perf_counter() - t
+    t = time.perf_counter()
+    runs = {"alpha=2 (paper)": train_interpolator(data, tok_dir, work / "alpha2", seed=args.seed,
+                                                  style_dir=work / "style", resume=False,
+                                                  progress=False)}
+    interp_s = time.perf_counter() - t
+    runs["alpha=0 (plain CE)"] = train_interpolator(data, tok_dir, work / "alpha0", seed=args.seed,
+                                                    style_dir=work / "style", alpha=0.0,
+                                                    resume=False, progress=False)
+    if args.ablations:
+        runs["attention=plain"] = train_interpolator(data, tok_dir, work / "plain", seed=args.seed,
+                                                     style_dir=work / "style", attention="plain",
+                                                     resume=False, progress=False)
+        runs["use_style=False"] = train_interpolator(data, tok_dir, work / "nostyle",
+                                                     seed=args.seed, use_style=False,
+                                                     resume=False, progress=False)
+    style_m = json.loads((work / "style" / "metrics.json").read_text())
+    speed = _throughput(work / "alpha2", data, tok_dir, args.repeats)
+
+    print(f"\nmeasured with {args.threads} torch threads (on a shared machine: measured under load)")
+    print(f"train style encoder            {style_s:7.1f} s  (held-out genre accuracy: clip "
+          f"{style_m['heldout'].get('clip_accuracy', float('nan')):.3f}, window "
+          f"{style_m['heldout'].get('window_accuracy', float('nan')):.3f}, chance "
+          f"{style_m['chance']:.3f})")
+    print(f"train both interpolators       {interp_s:7.1f} s")
+    print(f"together                       {style_s + interp_s:7.1f} s  (target <= 300 s)")
+    m = runs["alpha=2 (paper)"]
+    print(f"held-out spans: bottom {m['bottom']['n_spans']} (mean {m['bottom']['mean_span']:.1f} "
+          f"codes), top {m['top']['n_spans']} (mean {m['top']['mean_span']:.1f} codes)")
+    print("\nheld-out interior-code accuracy (greedy decoding from the two key codes)")
+    print(f"{'run':<24} bottom near  middle   b(TF)   top     copy-endpoint b / near")
+    for name, r in runs.items():
+        print(_row(name, r))
+    print(f"\ndecoding {speed['n_spans']} held-out bottom spans ({speed['generated_codes']} codes): "
+          f"batched {speed['batched_codes_per_s']:.0f} codes/s, one at a time "
+          f"{speed['one_by_one_codes_per_s']:.0f} codes/s (x{speed['speedup']})")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "threads": args.threads, "style_seconds": style_s, "interpolator_seconds": interp_s,
+            "style": style_m["heldout"], "runs": {k: {lv: v[lv] for lv in ("top", "bottom")}
+                                                  for k, v in runs.items()},
+            "throughput": speed}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
