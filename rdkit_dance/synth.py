@@ -26,10 +26,12 @@ from typing import Callable
 import numpy as np
 
 from .motion import Dance
-from .skeleton import FPS, JOINT_NAMES, NUM_JOINTS, axis_angle_to_matrix, forward_kinematics
+from .skeleton import (FPS, JOINT_NAMES, LEFT_RIGHT_PAIRS, NUM_JOINTS, axis_angle_to_matrix,
+                       forward_kinematics, matrix_to_axis_angle)
 
 __all__ = ["STYLES", "BEATS_PER_BAR", "style_key_poses", "style_chain", "synth_dance",
-           "make_clip", "make_corpus", "generator_graph", "quat_slerp", "GENERATOR_GRAPH"]
+           "make_clip", "make_corpus", "generator_graph", "quat_slerp", "GENERATOR_GRAPH",
+           "pose", "Arm", "Leg"]
 
 #: Dance styles of the sample corpus; each has a music style of the same name.
 STYLES: tuple[str, ...] = ("breaking", "house", "popping", "waltz")
@@ -53,7 +55,6 @@ def _rot(axis: str, deg: float) -> np.ndarray:
 
 
 def _matrix_to_aa(R: np.ndarray) -> np.ndarray:
-    from .skeleton import matrix_to_axis_angle
     return matrix_to_axis_angle(R)
 
 
@@ -62,7 +63,8 @@ def _aa_to_quat(aa: np.ndarray) -> np.ndarray:
     angle = np.linalg.norm(aa, axis=-1, keepdims=True)
     half = 0.5 * angle
     # sin(a/2)/a -> 1/2 as a -> 0: keep small rotations exact.
-    k = np.where(angle < 1e-8, 0.5 - angle ** 2 / 48.0, np.sin(half) / np.where(angle < 1e-8, 1.0, angle))
+    small = angle < 1e-8
+    k = np.where(small, 0.5 - angle ** 2 / 48.0, np.sin(half) / np.where(small, 1.0, angle))
     return np.concatenate([np.cos(half), aa * k], axis=-1)
 
 
@@ -174,8 +176,8 @@ def pose(*, lean: float = 0.0, side: float = 0.0, twist: float = 0.0, nod: float
     nod, look, tilt : float
         Head: chin down, turn left, tilt to the left; spread over neck and head.
     hip_pitch, hip_roll, hip_yaw : float
-        Pelvis (root) tilt forward, drop the right hip (roll to the left... positive rolls
-        the pelvis towards the dancer's right), turn left. The pelvis carries the legs too.
+        Pelvis (root): tilt forward, roll to the dancer's left (lowering the left hip),
+        turn left. The pelvis carries the legs as well as the torso.
     larm, rarm : Arm
         Left and right arm (the right one is mirrored, so the same numbers give a
         symmetric pose).
@@ -218,7 +220,6 @@ def pose(*, lean: float = 0.0, side: float = 0.0, twist: float = 0.0, nod: float
 
 def _mirror_pose(p: np.ndarray) -> np.ndarray:
     """The left/right mirror image of a pose (swap sides, reflect x)."""
-    from .skeleton import LEFT_RIGHT_PAIRS
     out = p * _MIRROR
     for a, b in LEFT_RIGHT_PAIRS:
         out[[a, b]] = out[[b, a]]

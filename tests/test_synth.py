@@ -50,6 +50,43 @@ def contact_height(joints: np.ndarray) -> np.ndarray:
     return np.minimum(*per_foot)
 
 
+# ----------------------------------------------------------------------------- pose helpers
+
+def _fk(p):
+    return forward_kinematics(p[None])[0]
+
+
+def test_pose_helpers_mean_what_they_say():
+    """SMPL conventions: facing +z, left is +x, y up."""
+    from rdkit_dance.synth import Arm, Leg, pose
+    rest = _fk(pose(larm=Arm(raise_=90, forward=0, elbow=0), rarm=Arm(raise_=90, forward=0,
+                                                                        elbow=0)))
+    assert rest[J["lwrist"], 0] > 0.6 and rest[J["rwrist"], 0] < -0.6   # T-pose arms
+    j = _fk(pose(larm=Arm(raise_=180, forward=0, elbow=0)))
+    assert j[J["lwrist"], 1] > j[J["head"], 1] + 0.3                       # arm overhead
+    j = _fk(pose(larm=Arm(raise_=90, forward=90, elbow=0)))
+    assert j[J["lwrist"], 2] > 0.5                                         # arm forward
+    j = _fk(pose(larm=Arm(raise_=0, elbow=90)))
+    assert j[J["lwrist"], 2] - j[J["lelbow"], 2] > 0.2                     # elbow bends forward
+    j = _fk(pose(lleg=Leg(flex=90, knee=0, flat=False)))
+    assert j[J["lankle"], 2] > 0.6 and abs(j[J["lankle"], 1] - j[J["lhip"], 1]) < 0.15
+    j = _fk(pose(lleg=Leg(knee=90, flat=False)))
+    assert j[J["lankle"], 2] < j[J["lknee"], 2] - 0.3                      # shin goes back
+    j = _fk(pose(lean=30))
+    assert j[J["head"], 2] > 0.2                                           # lean forward
+    j = _fk(pose(twist=45))
+    assert j[J["lshoulder"], 2] < j[J["rshoulder"], 2]                     # chest turns left
+    j = _fk(pose(lleg=Leg(flex=40, knee=80), rleg=Leg(flex=40, knee=80)))
+    for p in "lr":                                                          # soles level
+        assert abs(j[J[p + "toes"], 1] - (j[J[p + "ankle"], 1] - 0.0603)) < 0.005
+    sym = _fk(pose(larm=Arm(raise_=40, forward=30, elbow=70),
+                   rarm=Arm(raise_=40, forward=30, elbow=70),
+                   lleg=Leg(flex=20, out=10, knee=30), rleg=Leg(flex=20, out=10, knee=30)))
+    from rdkit_dance.skeleton import LEFT_RIGHT_PAIRS
+    for a, b in LEFT_RIGHT_PAIRS:   # same numbers on both sides: a mirror-symmetric body
+        np.testing.assert_allclose(sym[a] * [-1, 1, 1], sym[b], atol=0.03)
+
+
 # ----------------------------------------------------------------------------- key poses, chains
 
 @pytest.mark.parametrize("style", STYLES)
