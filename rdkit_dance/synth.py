@@ -26,8 +26,8 @@ from typing import Callable
 import numpy as np
 
 from .motion import Dance
-from .skeleton import (FPS, JOINT_NAMES, LEFT_RIGHT_PAIRS, NUM_JOINTS, axis_angle_to_matrix,
-                       forward_kinematics, matrix_to_axis_angle)
+from .skeleton import (FPS, JOINT_NAMES, LEFT_RIGHT_PAIRS, NUM_JOINTS, REST_POSITIONS,
+                       axis_angle_to_matrix, forward_kinematics, matrix_to_axis_angle)
 
 __all__ = ["STYLES", "BEATS_PER_BAR", "style_key_poses", "style_chain", "synth_dance",
            "make_clip", "make_corpus", "generator_graph", "quat_slerp", "GENERATOR_GRAPH",
@@ -576,8 +576,7 @@ _FEELS = {
 
 # Height of the ankle joint above the toes joint with the sole flat (SMPL rest pose), m:
 # a foot touches the floor when its toes are at 0 or its ankle at this height.
-_ANKLE_H = float(forward_kinematics(np.zeros((1, 24, 3)))[0, _J["lankle"], 1]
-                 - forward_kinematics(np.zeros((1, 24, 3)))[0, _J["ltoes"], 1])
+_ANKLE_H = float(REST_POSITIONS[_J["lankle"], 1] - REST_POSITIONS[_J["ltoes"], 1])
 _FOOT_LOCK = 0.995    # per-frame leak of the stance-foot lock (time constant ~3.3 s)
 _LIFT = (30.0, 60.0, 25.0)  # hip flex, knee bend, ankle point of a full step lift, degrees
 _LIFT_FROM, _LIFT_FULL = 0.02, 0.15  # m the feet move apart between two beats: no / full lift
