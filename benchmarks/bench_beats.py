@@ -35,25 +35,33 @@ from rdkit_dance.audio import BeatConfig, beat_f_measure, beat_track  # noqa: E4
 from rdkit_dance.synth_music import STYLES, synth_music  # noqa: E402
 
 
-def run_grid(styles: list[str], tempos: list[float], duration: float, seeds: list[int],
-             cfg: BeatConfig, window: float, skip: float) -> list[dict]:
+def _librosa_default(y: np.ndarray, sr: int) -> tuple[float, np.ndarray]:
+    """librosa.beat.beat_track with all its defaults (hop 512, its own onset envelope)."""
+    import librosa
+    tempo, beats = librosa.beat.beat_track(y=y, sr=sr, units="time")
+    return float(np.atleast_1d(tempo)[0]), beats
+
+
+def run_grid(cases: list[tuple[str, float, int]], duration: float, cfg: BeatConfig,
+             window: float, skip: float, librosa_default: bool = False) -> list[dict]:
     rows = []
-    for style in styles:
-        for tempo in tempos:
-            for seed in seeds:
-                tr = synth_music(style, tempo, duration=duration, seed=seed)
-                t0 = time.perf_counter()
-                est_tempo, beats = beat_track(tr.y, tr.sr, config=cfg, name=style)
-                dt = time.perf_counter() - t0
-                sc = beat_f_measure(tr.beat_times, beats, window=window, skip=skip)
-                rows.append(dict(style=style, tempo=tempo, seed=seed, est_tempo=est_tempo,
-                                 f=sc.f_measure, median_ms=1000 * sc.median_error,
-                                 matched=sc.n_matched, ref=sc.n_reference,
-                                 est=sc.n_estimated, seconds=dt))
+    for style, tempo, seed in cases:
+        tr = synth_music(style, tempo, duration=duration, seed=seed)
+        t0 = time.perf_counter()
+        if librosa_default:
+            est_tempo, beats = _librosa_default(tr.y, tr.sr)
+        else:
+            est_tempo, beats = beat_track(tr.y, tr.sr, config=cfg, name=style)
+        dt = time.perf_counter() - t0
+        sc = beat_f_measure(tr.beat_times, beats, window=window, skip=skip)
+        rows.append(dict(style=style, tempo=tempo, seed=seed, est_tempo=est_tempo,
+                         f=sc.f_measure, median_ms=1000 * sc.median_error,
+                         matched=sc.n_matched, ref=sc.n_reference,
+                         est=sc.n_estimated, seconds=dt))
     return rows
 
 
-def print_grid(rows: list[dict], cfg: BeatConfig) -> dict:
+def print_grid(rows: list[dict], cfg: BeatConfig | str) -> dict:
     print(f"config: {cfg}")
     print(f"{'style':9s} {'tempo':>6s} {'seed':>4s} {'found':>7s} {'F':>6s} "
           f"{'median ms':>9s} {'matched':>11s}")
@@ -146,6 +154,10 @@ def main(argv: list[str] | None = None) -> int:
                     default=[80, 90, 100, 110, 120, 130, 140, 150, 160])
     ap.add_argument("--duration", type=float, default=30.0, help="seconds per track")
     ap.add_argument("--seeds", nargs="*", type=int, default=[0])
+    ap.add_argument("--random", type=int, default=None, metavar="N",
+                    help="instead of the grid: N random (style, tempo in 80-160, seed) cases")
+    ap.add_argument("--librosa-default", action="store_true",
+                    help="score librosa.beat.beat_track with its defaults instead")
     ap.add_argument("--window", type=float, default=0.07, help="F-measure window, s")
     ap.add_argument("--skip", type=float, default=5.0, help="seconds skipped at the start")
     ap.add_argument("--hop", type=int, default=None)
@@ -168,9 +180,16 @@ def main(argv: list[str] | None = None) -> int:
                                          if args.tempo_range else None).items()
                    if v is not None}
         cfg = BeatConfig(**changes)
-        rows = run_grid(args.styles, args.tempos, args.duration, args.seeds, cfg,
-                        args.window, args.skip)
-        res = dict(summary=print_grid(rows, cfg), rows=rows)
+        if args.random:
+            rng = np.random.default_rng(0)
+            cases = [(str(rng.choice(args.styles)), float(np.round(rng.uniform(80, 160), 1)),
+                      int(rng.integers(0, 10_000))) for _ in range(args.random)]
+        else:
+            cases = [(s, t, seed) for s in args.styles for t in args.tempos for seed in args.seeds]
+        rows = run_grid(cases, args.duration, cfg, args.window, args.skip,
+                        args.librosa_default)
+        label = "librosa.beat.beat_track defaults" if args.librosa_default else cfg
+        res = dict(summary=print_grid(rows, label), rows=rows)
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1))
     return 0

@@ -41,7 +41,7 @@ from typing import Any, Iterator
 import numpy as np
 
 __all__ = ["AudioError", "BeatConfig", "BeatScore", "Music", "load_audio", "load_music",
-           "beat_track", "beat_frames", "beat_f_measure", "onset_envelope", "MIN_DURATION",
+           "beat_track", "beat_frames", "beat_f_measure", "onset_envelope", "pulse_clarity", "MIN_DURATION",
            "register_cli"]
 
 # Shortest clip accepted for beat tracking: two beats at 60 BPM. Below this there is no
@@ -85,8 +85,19 @@ class BeatConfig:
         Spectral floor below full scale, dB; quieter detail is ignored (librosa uses 80 dB
         below the loudest frame; a fixed full-scale reference lets us work block by block).
     min_pulse : float
-        Smallest pulse clarity (autocorrelation of the onset envelope at the beat period,
-        0..1) that counts as a beat; below it the audio has "no detectable beat".
+        Smallest :func:`pulse_clarity` at the beat period (0..1) that counts as a beat;
+        below it the audio has "no detectable beat". Noise, steady tones and randomly
+        timed hits measured below 0.1, the procedural tracks 0.5-0.7.
+    min_onset : float
+        Smallest median onset strength at the beats found (dB per band); a steady tone
+        measured 0.03, the procedural tracks 20-30, with loud white noise added about 3.
+    log_gain : float or None
+        ``None``: log power in dB with the ``floor_db`` floor (librosa's recipe). A number
+        ``g``: ``10 log10(1 + g P / P_full_scale)`` instead, linear below about
+        ``-10 log10(g)`` dBFS, which keeps noise fluctuations in quiet bands out of the
+        flux: far more robust to hiss (F 0.99 instead of 0.84 with white noise at -20 dB,
+        ``g = 1000``) but it made octave errors on 11 % of the clean benchmark tracks, so
+        it is not the default.
     """
 
     hop_length: int = 256
@@ -98,6 +109,8 @@ class BeatConfig:
     tightness: float = 100.0
     floor_db: float = 80.0
     min_pulse: float = 0.1
+    min_onset: float = 1.0
+    log_gain: float | None = None
 
     @property
     def time_offset(self) -> float:
@@ -332,6 +345,7 @@ class _OnsetStream:
         self.window = np.hanning(self.n_fft + 1)[:-1].astype(np.float32)
         ref_db = 20.0 * np.log10(self.n_fft / 4.0)
         self.amin = np.float32(10.0 ** ((ref_db - cfg.floor_db) / 10.0))
+        self.ref_power = np.float32(10.0 ** (ref_db / 10.0))
         self.pad = self.n_fft
         self.buf = np.zeros(self.pad, np.float32)
         self.prev: np.ndarray | None = None
@@ -352,7 +366,11 @@ class _OnsetStream:
         frames = np.lib.stride_tricks.sliding_window_view(self.buf, self.n_fft)[::self.hop][:n_frames]
         spec = rfft(frames * self.window, axis=1)
         power = (spec.real ** 2 + spec.imag ** 2).astype(np.float32)
-        db = 10.0 * np.log10(np.maximum(power @ self.mel.T, self.amin))   # (n_frames, n_mels)
+        mel = power @ self.mel.T                                           # (n_frames, n_mels)
+        if self.cfg.log_gain is None:
+            db = 10.0 * np.log10(np.maximum(mel, self.amin))
+        else:
+            db = 10.0 * np.log10(1.0 + self.cfg.log_gain * mel / self.ref_power)
         prev = db[:1] if self.prev is None else self.prev                  # flux 0 at frame 0
         diff = np.diff(np.concatenate([prev, db]), axis=0)
         self.out.append(np.maximum(diff, 0.0).mean(axis=1).astype(np.float32))
@@ -405,12 +423,12 @@ def onset_envelope(y: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG
 
 # ----------------------------------------------------------------------------- beats
 
-def _tempo_and_pulse(env: np.ndarray, sr: int, cfg: BeatConfig) -> tuple[float, float]:
-    """Global tempo (BPM) from the mean tempogram, computed in blocks so an hour of
-    envelope never builds the full (lags x frames) matrix, and the pulse clarity there."""
+def _tempo(env: np.ndarray, sr: int, cfg: BeatConfig) -> float:
+    """Global tempo (BPM): librosa's estimate on the mean tempogram, computed in blocks so
+    an hour of envelope never builds the full (lags x frames) matrix (~850 MB)."""
     import librosa
     hop = cfg.hop_length
-    win = int(librosa.time_to_frames(8.0, sr=sr, hop_length=hop))
+    win = int(librosa.time_to_frames(8.0, sr=sr, hop_length=hop))   # librosa's ac_size
     step = 64 * win                      # ~ 8.5 min of frames per block at 22050/256
     total = np.zeros(win, np.float64)
     count = 0
@@ -429,14 +447,41 @@ def _tempo_and_pulse(env: np.ndarray, sr: int, cfg: BeatConfig) -> tuple[float, 
         import scipy.stats
         lo_bpm, hi_bpm = cfg.tempo_range
         prior = scipy.stats.uniform(lo_bpm, hi_bpm - lo_bpm)
-    tempo = float(librosa.feature.tempo(tg=mean_tg, sr=sr, hop_length=hop,
-                                        start_bpm=cfg.start_bpm, std_bpm=cfg.std_bpm,
-                                        prior=prior)[0])
-    # Pulse clarity: the normalised tempogram value at the chosen period (lag 0 is 1).
-    lag = 60.0 * sr / (hop * tempo) if tempo > 0 else 0
-    k = int(round(lag))
-    pulse = float(mean_tg[max(1, k - 1):k + 2, 0].max()) if 0 < k < win else 0.0
-    return tempo, pulse
+    return float(librosa.feature.tempo(tg=mean_tg, sr=sr, hop_length=hop,
+                                       start_bpm=cfg.start_bpm, std_bpm=cfg.std_bpm,
+                                       prior=prior)[0])
+
+
+def pulse_clarity(env: np.ndarray, period: float) -> float:
+    """How regular the onsets are at a given period: the autocorrelation of the onset
+    envelope, with its 1 s moving average removed, at ``period`` frames (best of the three
+    nearest whole lags), divided by its value at lag 0.
+
+    Parameters
+    ----------
+    env : np.ndarray [shape=(m,)]
+        Onset envelope (about 86 values per second).
+    period : float
+        Beat period, envelope frames.
+
+    Returns
+    -------
+    float
+        About 0 for noise, steady tones or random clicks (< 0.1 on our test signals),
+        0.5-0.7 for the procedural tracks.
+    """
+    from scipy.ndimage import uniform_filter1d
+    e = np.asarray(env, np.float64)
+    k = int(round(period))
+    if len(e) < 2 * k + 2 or k < 1:
+        return 0.0
+    e = e - uniform_filter1d(e, size=max(3, 2 * k + 1), mode="nearest")
+    n = len(e)
+    spec = np.fft.rfft(e, 2 * n)
+    ac = np.fft.irfft(spec.real ** 2 + spec.imag ** 2, 2 * n)[: k + 2]
+    if ac[0] <= 0:
+        return 0.0
+    return float(ac[max(1, k - 1):k + 2].max() / ac[0])
 
 
 def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: str,
@@ -453,24 +498,41 @@ def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: s
     if duration < MIN_DURATION:
         raise AudioError(f"{name}: clip is {duration:.2f} s long, shorter than two beats at "
                          f"60 BPM; beat tracking needs at least {MIN_DURATION:g} s")
+    if peak == 0.0:
+        return none("silence: every sample is zero")
     if peak < SILENCE_PEAK:
-        return none(f"silence: peak level {20 * np.log10(max(peak, 1e-12)):.0f} dBFS")
+        return none(f"silence: peak level {20 * np.log10(peak):.0f} dBFS")
     if float(np.std(env)) <= 1e-6:
-        return none("no onsets: the sound never changes")
-    tempo, pulse = _tempo_and_pulse(env, sr, cfg)
-    if pulse < cfg.min_pulse:
-        return none(f"no regular pulse: clarity {pulse:.2f} < {cfg.min_pulse:g}")
-    _, frames = librosa.beat.beat_track(onset_envelope=env, sr=sr, hop_length=cfg.hop_length,
-                                        bpm=tempo, tightness=cfg.tightness, trim=True,
-                                        units="frames")
-    frames = np.asarray(frames, dtype=np.int64)
-    beats = times[frames] if len(frames) else np.zeros(0)
-    if len(beats) < 2:
-        raise AudioError(f"{name}: found {len(beats)} beat(s) in {duration:.2f} s, "
-                         f"shorter than two beats")
+        return none("the sound never changes")
+    # A single huge onset (sound starting at full level after the leading silence, a crash
+    # after a pause) must not outweigh every beat: the tracker normalises by the standard
+    # deviation and trims beats weaker than half the RMS, so one spike of 10x the rest left
+    # a single beat on noisy audio. Clip at twice the 99th percentile; clean beats sit
+    # below that.
+    env = np.minimum(env, 2.0 * float(np.percentile(env, 99)))
+    tempo = _tempo(env, sr, cfg)
+    # Zeros either side (2 s) keep the tracker's edge effects off the music: without them
+    # its local score is cut off at the ends and it pulled the last beat ~0.1 s early on
+    # short clips. Beats that land in the padding are dropped.
+    pad = int(round(2.0 * sr / cfg.hop_length))
+    padded = np.concatenate([np.zeros(pad, env.dtype), env, np.zeros(pad, env.dtype)])
+    _, frames = librosa.beat.beat_track(onset_envelope=padded, sr=sr,
+                                        hop_length=cfg.hop_length, bpm=tempo,
+                                        tightness=cfg.tightness, trim=True, units="frames")
+    frames = np.asarray(frames, dtype=np.int64) - pad
+    frames = frames[(frames >= 0) & (frames < len(env))]
+    if len(frames) < 2:
+        return none(f"the tracker found {len(frames)} beat in {duration:.2f} s")
+    beats = times[frames]
     # Report the tempo of the beats found: the tempogram grid is coarse (lags are whole
     # frames: about 2 % steps near 160 BPM), the median beat interval is not.
     tempo = float(60.0 / np.median(np.diff(beats)))
+    clarity = pulse_clarity(env, 60.0 * sr / (cfg.hop_length * tempo))
+    if clarity < cfg.min_pulse:
+        return none(f"no regular pulse: clarity {clarity:.2f} < {cfg.min_pulse:g}")
+    strength = float(np.median(env[frames]))
+    if strength < cfg.min_onset:
+        return none(f"onsets too weak: {strength:.2f} dB at the beats < {cfg.min_onset:g}")
     return tempo, beats
 
 
