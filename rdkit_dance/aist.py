@@ -389,8 +389,9 @@ def build_aist_corpus(aist_root: str | Path, out_dir: str | Path,
         Where the corpus goes.
     music_dir : str or Path, optional
         The AIST Dance DB music folder (``mBR0.wav`` ...); default: ``aist_root/music``,
-        ``aist_root/wav``, ``aist_root/musics`` or ``aist_root/audio`` if one exists. Without one, clips have no
-        music (fine for the tokenizer, not for music-to-dance training).
+        ``aist_root/wav``, ``aist_root/musics`` or ``aist_root/audio`` if one exists.
+        Without one, clips have no music (fine for the tokenizer, not for music-to-dance
+        training).
     on_floor, test_fraction, seed, progress
         See above; ``progress`` shows a tqdm bar.
 
