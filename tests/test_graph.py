@@ -613,3 +613,59 @@ def test_cli_build_summary_walk(tmp_path, capsys):
     assert len(w["nodes"]) == 6 and w["nodes"][3] == [2, 0]
     with pytest.raises(GraphError, match="BEAT=TOP,BOTTOM"):
         run("graph", "walk", str(out), "--beats", "6", "--pin", "3:2,0")
+
+
+# -- the teaching check on a real (small) sample corpus ------------------------------------------
+@pytest.fixture(scope="module")
+def synth_corpus(tmp_path_factory):
+    from rdkit_dance.synth import make_corpus
+    root = tmp_path_factory.mktemp("synth") / "corpus"
+    make_corpus(root, n_clips=8, seed=3, duration=8.0, audio_format="wav")
+    return root
+
+
+def test_recovery_on_sample_corpus(synth_corpus):
+    from rdkit_dance.datasets import load_corpus
+    from rdkit_dance.graph import build_graph_from_corpus, oracle_codes, recovery
+    corpus = load_corpus(synth_corpus)
+    oracle = oracle_codes(corpus)
+    g = build_graph_from_corpus(corpus, codes=oracle, split=None)
+    r = recovery(g, corpus)
+    assert set(r["styles"]) == set(corpus.genres)
+    for s in r["styles"].values():
+        # Oracle codes: one node per key pose, every learned transition is real.
+        assert s["edge_precision"] == 1.0 and s["purity"] == 1.0
+        assert s["nodes_per_pose"] == 1.0
+        assert 0 < s["edge_recall"] <= 1.0
+    assert r["styles"]["waltz"]["poses"][0] == "down_fwd"          # labelled by key pose name
+
+    # A "tokenizer" whose bottom codes split every key pose into 3 variants (noise): more
+    # nodes per pose, the same collapsed graph, and top codes alone undo the split.
+    rng = np.random.default_rng(0)
+
+    def noisy(clip, dance):
+        top, bottom = oracle(clip, dance)
+        return top, bottom * 3 + rng.integers(0, 3, len(bottom))
+
+    h = build_graph_from_corpus(corpus, codes=noisy, split=None)
+    rh = recovery(h, corpus)
+    assert len(h) > len(g)
+    assert rh["mean"]["nodes_per_pose"] > 1.5
+    assert rh["mean"]["edge_recall"] == pytest.approx(r["mean"]["edge_recall"])
+    assert rh["top_only"]["mean"]["nodes_per_pose"] == 1.0
+
+
+def test_recovery_needs_generator_graph(synth_corpus, tmp_path):
+    import shutil
+    from rdkit_dance.datasets import load_corpus
+    from rdkit_dance.graph import build_graph_from_corpus, oracle_codes, recovery
+    root = tmp_path / "copy"
+    shutil.copytree(synth_corpus, root)
+    corpus = load_corpus(root)
+    g = build_graph_from_corpus(corpus, codes=oracle_codes(corpus))
+    (root / "generator_graph.json").write_text('{"styles": {"house": {"key_poses": ["a"]}}}')
+    with pytest.raises(GraphError, match="malformed generator graph"):
+        recovery(g, corpus)
+    (root / "generator_graph.json").unlink()
+    with pytest.raises(GraphError, match="no generator_graph.json"):
+        recovery(g, corpus)
