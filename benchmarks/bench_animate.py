@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -26,6 +27,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rdkit_dance import animate  # noqa: E402
+
+
+def cpu_s() -> float:
+    """CPU seconds used so far by this process (all threads, llvmpipe's included) and its
+    finished children (ffmpeg): unlike wall time, not inflated by other users' load."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,42 +73,49 @@ def main(argv: list[str] | None = None) -> int:
             scene.render(0)
             t_first = time.perf_counter() - t0
             idx = animate._frame_indices(dance.n_frames, dance.fps, args.fps)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_s()
             for i in idx[1:]:
                 scene.render(int(i))
-            t_render = time.perf_counter() - t0
-        ms_frame = 1000 * t_render / max(len(idx) - 1, 1)
-        print(f"render only, {args.size[0]}x{args.size[1]}: {ms_frame:.1f} ms/frame "
-              f"(first frame {t_first:.2f} s)")
+            t_render, c_render = time.perf_counter() - t0, cpu_s() - c0
+        n = max(len(idx) - 1, 1)
+        print(f"render only, {args.size[0]}x{args.size[1]}: {1000 * t_render / n:.1f} ms/frame "
+              f"wall, {1000 * c_render / n:.1f} ms/frame CPU (first frame {t_first:.2f} s)")
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         animate.write_mp4(dance, Path(tmp) / "d.mp4", music=music, size=args.size, fps=args.fps)
-        t_mp4 = time.perf_counter() - t0
+        t_mp4, c_mp4 = time.perf_counter() - t0, cpu_s() - c0
         size_mb = (Path(tmp) / "d.mp4").stat().st_size / 1e6
-        print(f"write_mp4 with music, {n_video} frames at {args.fps:g} fps: {t_mp4:.1f} s "
+        print(f"write_mp4 with music, {n_video} frames at {args.fps:g} fps: {t_mp4:.1f} s wall "
               f"({1000 * t_mp4 / n_video:.1f} ms/frame, {dance.duration / t_mp4:.2f}x real "
-              f"time, {size_mb:.1f} MB)")
+              f"time), {c_mp4:.1f} s CPU incl. ffmpeg ({dance.duration / c_mp4:.2f}x real time "
+              f"per CPU second), {size_mb:.1f} MB")
 
         short = dance.slice(0, min(dance.n_frames, int(10 * dance.fps)))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         animate.write_gif(short, Path(tmp) / "d.gif", size=(480, 360), fps=15)
-        t_gif = time.perf_counter() - t0
+        t_gif, c_gif = time.perf_counter() - t0, cpu_s() - c0
         n_gif = len(animate._frame_indices(short.n_frames, short.fps, 15))
-        print(f"write_gif 480x360, {n_gif} frames at 15 fps: {t_gif:.1f} s "
-              f"({1000 * t_gif / n_gif:.1f} ms/frame, "
+        print(f"write_gif 480x360, {n_gif} frames at 15 fps: {t_gif:.1f} s wall, {c_gif:.1f} s "
+              f"CPU ({1000 * t_gif / n_gif:.1f} ms/frame wall, "
               f"{(Path(tmp) / 'd.gif').stat().st_size / 1e6:.1f} MB)")
 
         t0 = time.perf_counter()
         player = animate.Player(dance, music=music, backend="static")
         t_player = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_s()
         frames = range(4, 4 * 31, 4)
         for f in frames:
             player.show_frame(f)
         t_show = (time.perf_counter() - t0) / len(frames)
+        c_show = (cpu_s() - c0) / len(frames)
+        t0 = time.perf_counter()
+        for f in frames:  # cached now
+            player.show_frame(f)
+        t_cached = (time.perf_counter() - t0) / len(frames)
         player.close()
         print(f"Player: built in {t_player:.2f} s; show_frame (render + PNG, 480x360) "
-              f"{1000 * t_show:.1f} ms")
+              f"{1000 * t_show:.1f} ms wall, {1000 * c_show:.1f} ms CPU; cached frame "
+              f"{1000 * t_cached:.1f} ms")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average {load:.1f} at end")
     return 0

@@ -498,6 +498,7 @@ class DanceScene:
         self.size = _check_size(size)
         self.view = view
         _view_vectors(view)  # validate early
+        _choose_gl_window()
         if plotter is None:
             check_rendering()
         import pyvista as pv
@@ -1007,6 +1008,21 @@ def _timeline_svg(n_frames: int, fps: float, frame: int, beat_frames: np.ndarray
     return "".join(parts)
 
 
+def _trame_available() -> bool:
+    """Whether pyvista can show an interactive trame view here."""
+    import importlib.util
+
+    import pyvista as pv
+
+    if importlib.util.find_spec("trame") is None:
+        return False
+    registered = getattr(pv, "registered_jupyter_backends", None)
+    if registered is None:  # pyvista < 0.48 ships its trame backend itself
+        return True
+    # pyvista >= 0.48: the backend comes from a plugin (trame-pyvista) via entry points.
+    return any(r.name == "trame" for r in registered())
+
+
 def _png_bytes(img: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -1072,10 +1088,17 @@ class Player:
         if self.backend == "trame":
             import pyvista as pv
 
+            _choose_gl_window()
             plotter = pv.Plotter(notebook=True, window_size=list(self.size))
             self.scene = DanceScene(self.dance, size=self.size, view=view, follow=follow,
                                     trail=trail, shadow=shadow, plotter=plotter)
             self.view = plotter.show(jupyter_backend="trame", return_viewer=True)
+            if not isinstance(self.view, widgets.Widget):
+                # pyvista fell back to a still (e.g. pv.OFF_SCREEN = True): say so, not crash.
+                self.scene.close()
+                plotter.close()
+                raise RuntimeError("pyvista returned a still image, not a trame view (is "
+                                   "pv.OFF_SCREEN set?); use backend='static' here")
             self.image = None
         else:
             self.scene = DanceScene(self.dance, size=self.size, view=view, follow=follow,
@@ -1106,23 +1129,22 @@ class Player:
 
     @staticmethod
     def _pick_backend(backend: str | None) -> str:
-        if backend is None:
-            import importlib.util
-
-            import pyvista as pv
-
-            want = str(getattr(pv.global_theme, "jupyter_backend", "static") or "static")
-            has_trame = importlib.util.find_spec("trame") is not None
-            return "trame" if want == "trame" and has_trame else "static"
-        if backend not in ("static", "trame"):
+        if backend not in (None, "static", "trame"):
             raise ValueError(f"backend must be 'static', 'trame' or None, got {backend!r}")
+        if backend == "static":
+            return backend
+        available = _trame_available()
         if backend == "trame":
-            import importlib.util
+            if not available:
+                raise ImportError("backend='trame' needs pyvista's trame plugin: pip install "
+                                  "'pyvista[jupyter]' (or use backend='static')")
+            return backend
+        import pyvista as pv
 
-            if importlib.util.find_spec("trame") is None:
-                raise ImportError("backend='trame' needs trame: pip install 'pyvista[jupyter]' "
-                                  "(or use backend='static')")
-        return backend
+        # None follows pyvista's own setting: lessons call pv.set_jupyter_backend('static');
+        # unset (pyvista's auto) or 'trame' means interactive when the plugin is there.
+        want = getattr(pv.global_theme, "jupyter_backend", None)
+        return "trame" if available and want in (None, "trame") else "static"
 
     def _on_slider(self, change: dict) -> None:
         if int(change["new"]) != self.frame:  # show_frame's own slider update: done already
@@ -1152,10 +1174,8 @@ class Player:
         if self.slider.value != i:
             self.slider.value = i  # re-enters via the observer, which finds frame == i
 
-    def _ipython_display_(self) -> None:  # pragma: no cover - needs a front end
-        from IPython.display import display
-
-        display(self.widget)
+    def _repr_mimebundle_(self, **kwargs: Any):  # a Player ending a cell shows its widget
+        return self.widget._repr_mimebundle_(**kwargs)
 
     def close(self) -> None:
         """Free the plotter and the widgets."""
