@@ -92,6 +92,27 @@ def _throughput(folder: Path, data: Path, tok_dir: Path, repeats: int) -> dict:
     return out
 
 
+def _figures(folder: Path) -> int:
+    """The pictures in docs/interpolator.md."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rdkit_dance.interpolator import plot_attention_mask, plot_end_weight
+    folder.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.8))
+    plot_attention_mask(1, 3, 7, "joint", ax=axes[0])
+    plot_attention_mask(1, 3, 7, "plain", ax=axes[1])
+    fig.tight_layout()
+    fig.savefig(folder / "interpolator_mask.png", dpi=80)
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    plot_end_weight((0.0, 1.0, 2.0, 3.0), ax=ax)
+    fig.tight_layout()
+    fig.savefig(folder / "interpolator_end_weight.png", dpi=80)
+    print(f"wrote {folder / 'interpolator_mask.png'} and {folder / 'interpolator_end_weight.png'}")
+    return 0
+
+
 def _row(name: str, m: dict) -> str:
     def f(x):
         return "  n/a" if x is None else f"{x:5.3f}"
@@ -114,7 +135,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ablations", action="store_true", help="also attention='plain' and no style")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
     p.add_argument("--json", help="write all figures here")
+    p.add_argument("--figures", help="write the mask and f(x) pictures of docs/interpolator.md "
+                                     "to this folder and exit")
     args = p.parse_args(argv)
+    if args.figures:
+        return _figures(Path(args.figures))
 
     import torch
 

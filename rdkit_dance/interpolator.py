@@ -285,7 +285,8 @@ def plot_attention_mask(n_style: int = 1, n_top: int = 3, n_b: int = 6,
     top.set_xticks([c for _, c in blocks], [n for n, _ in blocks], color="#d04030",
                    fontsize=11, fontweight="bold")
     top.tick_params(length=0)
-    ax.set_title(f"{attention} attention" + (" (paper fig. 5)" if attention == "joint" else ""),
+    ax.set_title("joint causal attention (paper fig. 5)" if attention == "joint" else
+                 "plain causal attention, no T -> B (Table 3)",
                  fontsize=10)
     return ax
 
