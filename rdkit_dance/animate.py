@@ -1023,6 +1023,13 @@ def _trame_available() -> bool:
     return any(r.name == "trame" for r in registered())
 
 
+def _theme_backend() -> str | None:
+    """pyvista's jupyter backend setting (``pv.set_jupyter_backend``); None = auto."""
+    import pyvista as pv
+
+    return getattr(pv.global_theme, "jupyter_backend", None)
+
+
 def _png_bytes(img: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -1139,12 +1146,9 @@ class Player:
                 raise ImportError("backend='trame' needs pyvista's trame plugin: pip install "
                                   "'pyvista[jupyter]' (or use backend='static')")
             return backend
-        import pyvista as pv
-
         # None follows pyvista's own setting: lessons call pv.set_jupyter_backend('static');
         # unset (pyvista's auto) or 'trame' means interactive when the plugin is there.
-        want = getattr(pv.global_theme, "jupyter_backend", None)
-        return "trame" if available and want in (None, "trame") else "static"
+        return "trame" if available and _theme_backend() in (None, "trame") else "static"
 
     def _on_slider(self, change: dict) -> None:
         if int(change["new"]) != self.frame:  # show_frame's own slider update: done already

@@ -379,3 +379,19 @@ def test_player_bad_inputs(dance, tmp_path):
         animate.Player(dance, music=tmp_path / "nope.ogg")
     with pytest.raises(ValueError, match="backend"):
         animate.Player(dance, backend="vr-headset")
+
+
+def test_player_backend_choice(monkeypatch):
+    monkeypatch.setattr(pv.global_theme, "jupyter_backend", "static")
+    assert animate._theme_backend() == "static"  # reads pv.set_jupyter_backend's setting
+    monkeypatch.setattr(animate, "_trame_available", lambda: False)
+    assert animate.Player._pick_backend(None) == "static"
+    assert animate.Player._pick_backend("static") == "static"
+    with pytest.raises(ImportError, match=r"pyvista\[jupyter\]"):
+        animate.Player._pick_backend("trame")
+    monkeypatch.setattr(animate, "_trame_available", lambda: True)
+    monkeypatch.setattr(animate, "_theme_backend", lambda: "static")  # what lessons set
+    assert animate.Player._pick_backend(None) == "static"
+    for setting in ("trame", None):  # asked for, or pyvista's auto
+        monkeypatch.setattr(animate, "_theme_backend", lambda: setting)
+        assert animate.Player._pick_backend(None) == "trame"
