@@ -31,6 +31,7 @@ import os
 import subprocess
 import sys
 import uuid
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -505,16 +506,30 @@ class DanceScene:
 
         joints = self.dance.joints.astype(np.float64)
         self._joints = joints
-        T = len(joints)
-        root_xz = joints[:, 0, [0, 2]]
-        span = float(np.max(np.ptp(root_xz, axis=0))) if T > 1 else 0.0
+        span = float(np.max(np.ptp(joints[:, 0, [0, 2]], axis=0))) if len(joints) > 1 else 0.0
         self.follow = span > 3.0 if follow is None else bool(follow)
         self._floor_y = 0.0 if joints[..., 1].min() > -0.05 else float(joints[..., 1].min())
 
         self._own_plotter = plotter is None
         if plotter is None:
             plotter = pv.Plotter(off_screen=True, window_size=list(self.size))
-        self.plotter = p = plotter
+        self.plotter = plotter
+        self._closed = False
+        try:
+            self._build(joints, anti_aliasing, floor, shadow, trail)
+        except BaseException:
+            self.close()  # no plotter (and its GL context) left behind
+            raise
+        self.frame = -1
+        self._rendered_once = False
+
+    def _build(self, joints: np.ndarray, anti_aliasing: bool, floor: bool, shadow: bool,
+               trail: bool) -> None:
+        import pyvista as pv
+
+        p = self.plotter
+        T = len(joints)
+        root_xz = joints[:, 0, [0, 2]]
         if anti_aliasing:
             p.enable_anti_aliasing("msaa")
         else:
@@ -563,18 +578,17 @@ class DanceScene:
             self._path = _smooth_path(root_xz, sigma=0.5 * self.dance.fps)
             box = np.array([[-1.1, 0.0, -1.1], [1.1, 2.0, 1.1]])
             base = np.array([0.0, self._floor_y, 0.0]) + box
-            self._follow_cam = frame_camera(base, view, self.size)
+            self._follow_cam = frame_camera(base, self.view, self.size)
+            self.camera_position = None  # moves every frame
         else:
             self._path = None
+            # The fixed camera, pyvista's [position, focal_point, view_up].
             self.camera_position = frame_camera(
                 np.concatenate([joints.reshape(-1, 3),
                                 [[joints[..., 0].min(), self._floor_y, joints[..., 2].min()],
                                  [joints[..., 0].max(), self._floor_y, joints[..., 2].max()]]]),
-                view, self.size)
+                self.view, self.size)
             p.camera_position = self.camera_position
-        self.frame = -1
-        self._closed = False
-        self._rendered_once = False
 
     # -- per frame ----------------------------------------------------------------------------
     def _flatten(self, pts: np.ndarray) -> np.ndarray:
@@ -1038,6 +1052,9 @@ def _png_bytes(img: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+_PLAYER_CACHE_FRAMES = 600
+
+
 class Player:
     """A notebook player for a dance: 3-D view, play/pause, slider, timeline, music.
 
@@ -1061,7 +1078,8 @@ class Player:
         view (a live JupyterLab with trame installed). ``None``: trame if pyvista's jupyter
         backend is set to it and trame is importable, else static.
     cache : bool
-        Keep rendered frames (PNG bytes) so scrubbing back is instant.
+        Keep the last 600 rendered frames (PNG bytes, ~20-40 kB each at 480x360) so
+        scrubbing back is instant.
 
     Attributes
     ----------
@@ -1112,7 +1130,7 @@ class Player:
                                     trail=trail, shadow=shadow)
             self.image = widgets.Image(format="png", width=self.size[0], height=self.size[1])
             self.view = self.image
-        self._cache: dict[int, bytes] | None = {} if cache else None
+        self._cache: OrderedDict[int, bytes] | None = OrderedDict() if cache else None
 
         self.play = widgets.Play(value=0, min=0, max=T - 1, step=step,
                                  interval=int(round(1000 * step / self.dance.fps)),
@@ -1171,6 +1189,10 @@ class Player:
                 png = _png_bytes(self.scene.render(i))
                 if self._cache is not None:
                     self._cache[i] = png
+                    if len(self._cache) > _PLAYER_CACHE_FRAMES:  # least recently shown goes
+                        self._cache.popitem(last=False)
+            elif self._cache is not None:
+                self._cache.move_to_end(i)
             self.image.value = png
         self.timeline.value = _timeline_svg(T, self.dance.fps, i, self.dance.beat_frames,
                                             self.dance.key_frames, width=self.size[0])

@@ -17,7 +17,7 @@ pv = pytest.importorskip("pyvista")
 
 from rdkit_dance import animate
 from rdkit_dance.motion import Dance, MotionError
-from rdkit_dance.skeleton import NUM_JOINTS, PARENTS, forward_kinematics, joint_index, rest_pose
+from rdkit_dance.skeleton import NUM_JOINTS, forward_kinematics, joint_index, rest_pose
 
 
 # ---------------------------------------------------------------------------------------------
@@ -351,7 +351,7 @@ def test_existing_output_survives_a_failed_write(tmp_path):
 # Player
 # ---------------------------------------------------------------------------------------------
 
-def test_player_updates_image_timeline_and_slider(rendering, dance, music):
+def test_player_updates_image_timeline_and_slider(rendering, dance, music, monkeypatch):
     widgets = pytest.importorskip("ipywidgets")
     player = animate.Player(dance, music=music, size=(160, 128), backend="static")
     try:
@@ -369,6 +369,10 @@ def test_player_updates_image_timeline_and_slider(rendering, dance, music):
         assert player.frame == 0 and player.image.value == png0
         with pytest.raises(IndexError):
             player.show_frame(dance.n_frames)
+        monkeypatch.setattr(animate, "_PLAYER_CACHE_FRAMES", 3)  # bounded memory
+        for f in (1, 2, 3, 4, 5):
+            player.show_frame(f)
+        assert list(player._cache) == [3, 4, 5]
     finally:
         player.close()
 
