@@ -115,8 +115,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", help="sample corpus folder (default: make one with --clips)")
     ap.add_argument("--clips", type=int, default=24, help="clips of the corpus made here")
     ap.add_argument("--tokenizer", help="trained tokenizer folder")
-    ap.add_argument("--train-tokenizer", type=int, metavar="STEPS",
-                    help="train a tiny tokenizer for STEPS steps on the corpus first")
+    ap.add_argument("--train-tokenizer", type=int, metavar="STEPS", nargs="?", const=0,
+                    help="train a tiny tokenizer on the corpus first (STEPS steps; default "
+                         "the preset's)")
     ap.add_argument("--librosa", action="store_true",
                     help="also build from librosa-tracked beats (the paper's way)")
     ap.add_argument("--seeds", type=int, default=200)
@@ -135,15 +136,15 @@ def main(argv=None) -> int:
     corpus = load_corpus(data)
     sources = {"oracle": dict(codes=oracle_codes(corpus))}
     tok_dir = args.tokenizer or (str(BUNDLED) if BUNDLED.is_dir() else None)
-    if args.train_tokenizer:
+    if args.train_tokenizer is not None:
         import torch
         torch.set_num_threads(1)
         from rdkit_dance.train import train_tokenizer
         tok_dir = str(Path(tmp.name) / "tokenizer")
         t0 = time.perf_counter()
-        m = train_tokenizer(data, tok_dir, preset="tiny", seed=0, steps=args.train_tokenizer,
-                            progress=False)
-        print(f"trained a tiny tokenizer ({args.train_tokenizer} steps) in "
+        m = train_tokenizer(data, tok_dir, preset="tiny", seed=0,
+                            steps=args.train_tokenizer or None, progress=False)
+        print(f"trained a tiny tokenizer ({args.train_tokenizer or 'preset'} steps) in "
               f"{time.perf_counter() - t0:.0f} s: mpjpe {m.get('mpjpe_m', float('nan')):.3f} m, "
               f"top usage {m.get('top_usage')}, bottom usage {m.get('bottom_usage')}")
     tok = None

@@ -979,8 +979,9 @@ def tokenizer_code_vectors(tokenizer: Any) -> Callable[[KeyMotion], np.ndarray]:
     """:func:`codebook_vectors` from a tokenizer's top and bottom codebooks.
 
     Looks for ``tokenizer.codebooks()`` returning ``(top (K_top, C), bottom (K_bottom, C))``,
-    or ``codebook('top')`` / ``codebook('bottom')``, or attributes ``top_codebook`` /
-    ``bottom_codebook``; tensors are converted to numpy.
+    ``codebook('top')`` / ``codebook('bottom')``, attributes ``top_codebook`` /
+    ``bottom_codebook``, or (:class:`rdkit_dance.vqvae.Tokenizer`) the codebooks of its
+    model's quantisers; tensors are converted to numpy.
     """
     def as_np(x: Any) -> np.ndarray:
         if hasattr(x, "detach"):
@@ -993,6 +994,12 @@ def tokenizer_code_vectors(tokenizer: Any) -> Callable[[KeyMotion], np.ndarray]:
         top, bottom = tokenizer.codebook("top"), tokenizer.codebook("bottom")
     elif hasattr(tokenizer, "top_codebook") and hasattr(tokenizer, "bottom_codebook"):
         top, bottom = tokenizer.top_codebook, tokenizer.bottom_codebook
+    elif hasattr(getattr(tokenizer, "model", None), "vq_bottom"):
+        # rdkit_dance.vqvae.Tokenizer: its MotionVQVAE's quantisers. A single-level
+        # tokenizer has no top codebook (its top codes are all 0): a zero vector stands in.
+        model = tokenizer.model
+        bottom = model.vq_bottom.codebook
+        top = model.vq_top.codebook if hasattr(model, "vq_top") else np.zeros((1, 1))
     else:
         raise GraphError(f"{type(tokenizer).__name__} exposes no codebooks (expected "
                          "codebooks(), codebook(level) or top_codebook/bottom_codebook)")

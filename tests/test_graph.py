@@ -669,3 +669,38 @@ def test_recovery_needs_generator_graph(synth_corpus, tmp_path):
     (root / "generator_graph.json").unlink()
     with pytest.raises(GraphError, match="no generator_graph.json"):
         recovery(g, corpus)
+
+
+def test_tokenizer_code_vectors_on_a_real_tokenizer():
+    vqvae = pytest.importorskip("rdkit_dance.vqvae")
+    from rdkit_dance.graph import tokenizer_code_vectors
+    tok = vqvae.Tokenizer.create("tiny", seed=0)          # untrained weights are enough here
+    vec = tokenizer_code_vectors(tok)
+    v = vec((1, 2))
+    c = tok.config.channels
+    assert v.shape == (2 * c,)
+    assert np.allclose(v[:c], tok.model.vq_top.codebook[1].numpy())
+    assert np.allclose(v[c:], tok.model.vq_bottom.codebook[2].numpy())
+    with pytest.raises(GraphError, match="outside the bottom codebook"):
+        vec((0, tok.k_bottom))
+
+
+def test_real_tokenizer_end_to_end(synth_corpus):
+    """Graph from a corpus through the real Tokenizer contract (untrained weights: the codes
+    mean nothing, but shapes, clamping and thumbnails are the real ones)."""
+    vqvae = pytest.importorskip("rdkit_dance.vqvae")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rdkit_dance.graph import build_graph_from_corpus, tokenizer_code_vectors
+    from rdkit_dance.graph_view import draw_graph, tokenizer_thumbnails
+    tok = vqvae.Tokenizer.create("tiny", seed=0)
+    g = build_graph_from_corpus(synth_corpus, tok)
+    assert len(g) > 0 and g.meta["codes"] == "Tokenizer"
+    assert all(0 <= t < tok.k_top and 0 <= b < tok.k_bottom for t, b in g.nodes)
+    w = walk(g, 50, seed=0, dead_end="nearest", code_vectors=tokenizer_code_vectors(tok))
+    check_walk_valid(g, w, 50)
+    thumbs = tokenizer_thumbnails(tok)
+    assert thumbs(g.nodes[0]).shape[1:] == (24, 3)
+    ax = draw_graph(g, thumbnails=thumbs, max_thumbnails=3)
+    plt.close(ax.figure)
