@@ -100,10 +100,12 @@ def print_grid(rows: list[dict], cfg: BeatConfig | str) -> dict:
 
 _CHILD = r"""
 import json, resource, sys, time
+import numpy as np
 t0 = time.perf_counter()
 from rdkit_dance.audio import load_music
 m = load_music(sys.argv[1], keep_audio=float(sys.argv[2]))
 dt = time.perf_counter() - t0
+np.save(sys.argv[3], m.beat_times)
 print(json.dumps(dict(seconds=dt, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       duration=m.duration, beats=m.n_beats, tempo=m.tempo,
                       kept_audio=m.y is not None, onset_values=len(m.onset_env))))
@@ -111,39 +113,50 @@ print(json.dumps(dict(seconds=dt, peak_rss_mb=resource.getrusage(resource.RUSAGE
 
 
 def run_long(minutes: float, suffix: str, keep_audio: float, folder: str | None) -> dict:
-    """Write ``minutes`` of music block by block (never in memory at once) and time a
-    fresh process loading it."""
+    """Write ``minutes`` of music part by part (4-minute parts cycling through the styles
+    and tempos 100-149 BPM, never all in memory), time a fresh process loading it, and
+    score its beats against the true ones."""
     import soundfile as sf
     folder = Path(folder or tempfile.mkdtemp(prefix="rd_long_"))
     path = folder / f"long_{minutes:g}min{suffix}"
     sr = 22050
-    if not path.exists():
+    ref_path = path.with_suffix(".beats.json")
+    if not path.exists() or not ref_path.exists():
         # One 4-minute track per style in turn, at different tempos, written in sequence.
         fmt = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
                ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}[suffix]
         t0 = time.perf_counter()
+        ref, offset = [], 0.0
         with sf.SoundFile(str(path), "w", sr, 1, format=fmt[0], subtype=fmt[1]) as f:
             left, i = minutes * 60.0, 0
             styles = list(STYLES)
             while left > 0:
-                part = min(240.0, left)
-                tr = synth_music(styles[i % len(styles)], 100 + 7 * (i % 8), duration=part,
-                                 seed=i)
+                # Whole beats per part, so the beat grid runs on across the joins.
+                tempo = 100 + 7 * (i % 8)
+                n_beats = max(1, int(min(240.0, left) * tempo / 60))
+                tr = synth_music(styles[i % len(styles)], tempo, n_beats=n_beats, seed=i)
                 f.write(tr.y)
-                left -= part
+                ref.append(tr.beat_times + offset)
+                offset += len(tr.y) / sr
+                left -= len(tr.y) / sr
                 i += 1
+        ref_path.write_text(json.dumps(np.concatenate(ref).round(6).tolist()))
         print(f"wrote {path} ({path.stat().st_size / 1e6:.0f} MB) in "
               f"{time.perf_counter() - t0:.0f} s")
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(keep_audio)],
-                         capture_output=True, text=True, env=env)
+    est_path = folder / "estimated_beats.npy"
+    out = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(keep_audio),
+                          str(est_path)], capture_output=True, text=True, env=env)
     if out.returncode != 0:
         raise SystemExit(out.stderr)
     res = json.loads(out.stdout.strip().splitlines()[-1])
-    res.update(file=str(path), minutes=minutes)
+    sc = beat_f_measure(np.array(json.loads(ref_path.read_text())), np.load(est_path))
+    res.update(file=str(path), minutes=minutes, f=sc.f_measure,
+               median_error_ms=1000 * sc.median_error)
     print(f"load_music on {minutes:g} min {suffix}: {res['seconds']:.1f} s, peak RSS "
           f"{res['peak_rss_mb']:.0f} MB, {res['beats']} beats, tempo {res['tempo']:.1f}, "
-          f"audio kept: {res['kept_audio']}, onset values: {res['onset_values']}")
+          f"audio kept: {res['kept_audio']}, onset values: {res['onset_values']}, "
+          f"F {res['f']:.3f}, median error {res['median_error_ms']:.1f} ms")
     return res
 
 

@@ -98,6 +98,13 @@ class BeatConfig:
         flux: far more robust to hiss (F 0.99 instead of 0.84 with white noise at -20 dB,
         ``g = 1000``) but it made octave errors on 11 % of the clean benchmark tracks, so
         it is not the default.
+    local_tempo_after : float
+        Audio longer than this (seconds) gets a tempo per ``tempo_block`` seconds instead of
+        one for the whole: an hour-long mix changes tempo, a song does not (and one tempo
+        per song is the more robust choice there).
+    tempo_block : float
+        Block length for the local tempo (and for computing the tempogram piecewise),
+        seconds.
     """
 
     hop_length: int = 256
@@ -111,6 +118,8 @@ class BeatConfig:
     min_pulse: float = 0.1
     min_onset: float = 1.0
     log_gain: float | None = None
+    local_tempo_after: float = 600.0
+    tempo_block: float = 30.0
 
     @property
     def time_offset(self) -> float:
@@ -423,33 +432,39 @@ def onset_envelope(y: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG
 
 # ----------------------------------------------------------------------------- beats
 
-def _tempo(env: np.ndarray, sr: int, cfg: BeatConfig) -> float:
-    """Global tempo (BPM): librosa's estimate on the mean tempogram, computed in blocks so
-    an hour of envelope never builds the full (lags x frames) matrix (~850 MB)."""
+def _tempo_blocks(env: np.ndarray, sr: int, cfg: BeatConfig, block: int
+                  ) -> tuple[float, list[float]]:
+    """Tempo (BPM) of the whole envelope and of each ``block`` frames: librosa's estimate on
+    mean tempograms, computed block by block so an hour of envelope never builds the full
+    (lags x frames) matrix (~850 MB at hop 256)."""
     import librosa
     hop = cfg.hop_length
     win = int(librosa.time_to_frames(8.0, sr=sr, hop_length=hop))   # librosa's ac_size
-    step = 64 * win                      # ~ 8.5 min of frames per block at 22050/256
-    total = np.zeros(win, np.float64)
-    count = 0
-    for i in range(0, len(env), step):
-        # Each block carries half a window either side so every column sees its full
-        # centred window, as on the whole envelope.
-        lo, hi = max(0, i - win // 2), min(len(env), i + step + win // 2)
-        tg = librosa.feature.tempogram(onset_envelope=env[lo:hi], sr=sr, hop_length=hop,
-                                       win_length=win)
-        a, b = i - lo, i - lo + min(step, len(env) - i)
-        total += tg[:, a:b].sum(axis=1)
-        count += b - a
-    mean_tg = (total / max(count, 1))[:, None]
     prior = None
     if cfg.tempo_range is not None:
         import scipy.stats
         lo_bpm, hi_bpm = cfg.tempo_range
         prior = scipy.stats.uniform(lo_bpm, hi_bpm - lo_bpm)
-    return float(librosa.feature.tempo(tg=mean_tg, sr=sr, hop_length=hop,
-                                       start_bpm=cfg.start_bpm, std_bpm=cfg.std_bpm,
-                                       prior=prior)[0])
+
+    def estimate(mean_tg: np.ndarray) -> float:
+        return float(librosa.feature.tempo(tg=mean_tg[:, None], sr=sr, hop_length=hop,
+                                           start_bpm=cfg.start_bpm, std_bpm=cfg.std_bpm,
+                                           prior=prior)[0])
+
+    total = np.zeros(win, np.float64)
+    local = []
+    for i in range(0, len(env), block):
+        # Each block carries half a window either side so every column sees its full
+        # centred window, as on the whole envelope.
+        lo, hi = max(0, i - win // 2), min(len(env), i + block + win // 2)
+        tg = librosa.feature.tempogram(onset_envelope=env[lo:hi], sr=sr, hop_length=hop,
+                                       win_length=win)
+        a, b = i - lo, i - lo + min(block, len(env) - i)
+        part = tg[:, a:b].sum(axis=1)
+        total += part
+        local.append(part / max(b - a, 1))
+    glob = estimate(total / max(len(env), 1))
+    return glob, [estimate(t) for t in local] if len(local) > 1 else [glob]
 
 
 def pulse_clarity(env: np.ndarray, period: float) -> float:
@@ -510,14 +525,27 @@ def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: s
     # a single beat on noisy audio. Clip at twice the 99th percentile; clean beats sit
     # below that.
     env = np.minimum(env, 2.0 * float(np.percentile(env, 99)))
-    tempo = _tempo(env, sr, cfg)
+    fps_env = sr / cfg.hop_length
+    local = duration > cfg.local_tempo_after
+    # Tempogram blocks of 30 s of frames: librosa's tempogram needs ~5x its (lags x frames)
+    # output in temporaries, ~35 MB for such a block at hop 256.
+    block = int(round(cfg.tempo_block * fps_env))
+    tempo, block_tempos = _tempo_blocks(env, sr, cfg, block)
+    if local:
+        # One tempo per block, each frame taking its block's (librosa's tracker accepts a
+        # tempo per frame).
+        bpm = np.repeat(np.asarray(block_tempos), block)[: len(env)]
+    else:
+        bpm = np.full(len(env), tempo)
     # Zeros either side (2 s) keep the tracker's edge effects off the music: without them
     # its local score is cut off at the ends and it pulled the last beat ~0.1 s early on
     # short clips. Beats that land in the padding are dropped.
     pad = int(round(2.0 * sr / cfg.hop_length))
     padded = np.concatenate([np.zeros(pad, env.dtype), env, np.zeros(pad, env.dtype)])
+    bpm = np.pad(bpm, pad, mode="edge")
     _, frames = librosa.beat.beat_track(onset_envelope=padded, sr=sr,
-                                        hop_length=cfg.hop_length, bpm=tempo,
+                                        hop_length=cfg.hop_length,
+                                        bpm=bpm if local else float(tempo),
                                         tightness=cfg.tightness, trim=True, units="frames")
     frames = np.asarray(frames, dtype=np.int64) - pad
     frames = frames[(frames >= 0) & (frames < len(env))]
@@ -527,7 +555,16 @@ def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: s
     # Report the tempo of the beats found: the tempogram grid is coarse (lags are whole
     # frames: about 2 % steps near 160 BPM), the median beat interval is not.
     tempo = float(60.0 / np.median(np.diff(beats)))
-    clarity = pulse_clarity(env, 60.0 * sr / (cfg.hop_length * tempo))
+    if local:
+        # Clarity per block at that block's beat interval; the median decides.
+        per = []
+        for i in range(0, len(env), block):
+            fb = frames[(frames >= i) & (frames < i + block)]
+            if len(fb) >= 4:
+                per.append(pulse_clarity(env[i:i + block], float(np.median(np.diff(fb)))))
+        clarity = float(np.median(per)) if per else 0.0
+    else:
+        clarity = pulse_clarity(env, 60.0 * fps_env / tempo)
     if clarity < cfg.min_pulse:
         return none(f"no regular pulse: clarity {clarity:.2f} < {cfg.min_pulse:g}")
     strength = float(np.median(env[frames]))
