@@ -448,10 +448,22 @@ def frame_camera(points: np.ndarray, view: str | tuple[float, float] = "three_qu
 
 
 def _smooth_path(xz: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian-smoothed root path for a following camera (no jitter at every step)."""
+    """Gaussian-smoothed root path for a following camera (no jitter at every step).
+
+    The ends are padded by point reflection (``2 x[0] - x[k]``), which keeps a steady walk
+    steady up to the last frame; plain edge padding would make the camera lag behind a
+    dancer who is still moving when the clip ends.
+    """
     from scipy.ndimage import gaussian_filter1d
 
-    return gaussian_filter1d(xz, sigma=sigma, axis=0, mode="nearest") if len(xz) > 1 else xz
+    n = len(xz)
+    if n < 2:
+        return xz.copy()
+    pad = min(n - 1, int(4 * sigma) + 1)
+    head = 2 * xz[0] - xz[pad:0:-1]
+    tail = 2 * xz[-1] - xz[-2:-pad - 2:-1]
+    ext = np.concatenate([head, xz, tail])
+    return gaussian_filter1d(ext, sigma=sigma, axis=0, mode="nearest")[pad:pad + n]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -474,7 +486,7 @@ class DanceScene:
     view : str or (azimuth, elevation)
         Camera direction, see :data:`VIEWS`.
     follow : bool or None
-        ``True``: the camera travels with the (smoothed) root and frames a 2.2 m box around
+        ``True``: the camera travels with the (smoothed) root and frames a 2 m box around
         the dancer. ``False``: one fixed camera frames the whole dance. ``None`` (default):
         follow only if the root travels more than 3 m across.
     floor, shadow, trail : bool
@@ -550,9 +562,9 @@ class DanceScene:
         actor.prop.interpolation = "gouraud"  # use our normals: smooth capsules
 
         if floor:
-            if self.follow:
+            if self.follow:  # floor all along the path, wide enough for the far side
                 floor_pts = joints[:, 0:1]
-                margin = 2.0
+                margin = 4.0
             else:
                 floor_pts, margin = joints, 1.0
             plane, grid = floor_mesh(floor_pts, margin=margin, height=self._floor_y)
@@ -576,7 +588,7 @@ class DanceScene:
 
         if self.follow:
             self._path = _smooth_path(root_xz, sigma=0.5 * self.dance.fps)
-            box = np.array([[-1.1, 0.0, -1.1], [1.1, 2.0, 1.1]])
+            box = np.array([[-1.0, 0.0, -1.0], [1.0, 2.0, 1.0]])  # around the root, metres
             base = np.array([0.0, self._floor_y, 0.0]) + box
             self._follow_cam = frame_camera(base, self.view, self.size)
             self.camera_position = None  # moves every frame
