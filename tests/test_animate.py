@@ -399,3 +399,12 @@ def test_player_backend_choice(monkeypatch):
     for setting in ("trame", None):  # asked for, or pyvista's auto
         monkeypatch.setattr(animate, "_theme_backend", lambda: setting)
         assert animate.Player._pick_backend(None) == "trame"
+
+
+def test_follow_path_smoothing_keeps_a_steady_walk_exact():
+    # Point-reflection padding: a constant-velocity path is unchanged up to both ends, so the
+    # camera does not lag behind a dancer still walking when the clip ends.
+    walk = np.stack([np.linspace(0.0, 6.0, 240), np.linspace(1.0, -1.0, 240)], axis=1)
+    np.testing.assert_allclose(animate._smooth_path(walk, sigma=30.0), walk, atol=1e-9)
+    jitter = walk + 0.05 * np.sin(np.arange(240))[:, None]  # fast wobble: smoothed away
+    assert np.abs(animate._smooth_path(jitter, sigma=30.0) - walk).max() < 0.01
