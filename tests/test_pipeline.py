@@ -1,0 +1,204 @@
+"""Music to dance end to end: generate(), bundles, the demo/generate/render commands.
+
+A micro bundle is trained once per session (a few dozen steps per model: the plumbing, not
+the quality, is under test here; the shipped bundle and its figures are in docs/).
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from rdkit_dance import load_dance  # noqa: E402
+from rdkit_dance.pipeline import (BundleError, _key_frames, _parse_pins, decode_codes,  # noqa: E402
+                                  feet_on_floor, generate, load_bundle, train_all)
+
+
+@pytest.fixture(scope="session")
+def corpus(tmp_path_factory):
+    from rdkit_dance.synth import make_corpus
+    root = tmp_path_factory.mktemp("corpus")
+    make_corpus(root, n_clips=8, seed=3, duration=12.0, audio_format="wav", dances_per_track=1)
+    return root
+
+
+@pytest.fixture(scope="session")
+def bundle_dir(corpus, tmp_path_factory):
+    torch.set_num_threads(1)
+    out = tmp_path_factory.mktemp("bundle")
+    return train_all(corpus, out, tokenizer_steps=40, interpolator_steps=30, style_steps=20,
+                     progress=False)
+
+
+@pytest.fixture(scope="session")
+def bundle(bundle_dir):
+    return load_bundle(bundle_dir)
+
+
+@pytest.fixture(scope="session")
+def music(corpus):
+    clips = json.loads((Path(corpus) / "corpus.json").read_text())["clips"]
+    return Path(corpus) / [c for c in clips if c["split"] == "test"][0]["music"]
+
+
+def test_manifest_records_training(bundle_dir):
+    m = json.loads((Path(bundle_dir) / "manifest.json").read_text())
+    assert m["preset"] == "tiny" and m["bundle_format"] == 1
+    assert set(m["training_seconds"]) == {"tokenizer", "graph", "style_and_interpolators"}
+    assert m["data"]["genres"] == ["breaking", "house", "popping", "waltz"]
+    assert "rdkit-dance train all" in m["command"]
+
+
+def test_generate_is_deterministic_and_on_beat(bundle, music):
+    a = generate(music, seed=0, bundle=bundle)
+    b = generate(music, seed=0, bundle=bundle)
+    c = generate(music, seed=1, bundle=bundle)
+    assert np.array_equal(a.joints, b.joints) and np.array_equal(a.bottom_codes, b.bottom_codes)
+    assert not np.array_equal(a.joints, c.joints)
+    assert a.joints.shape == (a.n_frames, 24, 3) and a.fps == 60
+    assert abs(a.duration - a.meta["duration_s"]) < 1 / 60
+    assert len(a.top_codes) == -(-a.n_frames // 16) and len(a.bottom_codes) == -(-a.n_frames // 4)
+    # every key frame within one bottom code of a music beat frame
+    d = np.abs(a.key_frames[:, None] - a.beat_frames[None, :]).min(axis=1)
+    assert d.max() <= 4
+    # the key motions sit at their beats: the walk's codes are the codes at the key frames
+    walk_nodes = [tuple(s[1]) for s in a.meta["walk"]]
+    assert [(int(a.top_codes[f // 16]), int(a.bottom_codes[f // 4])) for f in a.key_frames][1:-1] != []
+    assert all(int(a.bottom_codes[f // 4]) == n[1] for f, n in zip(a.key_frames, walk_nodes))
+    assert a.joints[..., 1].min() >= -1e-6  # feet on (not under) the floor
+
+
+def test_genre_style_clip_and_pins(bundle, music, corpus):
+    g = generate(music, genre="waltz", seed=0, bundle=bundle)
+    assert g.genre == "waltz"
+    waltz_nodes = set(bundle.graph.nodes_in("waltz"))
+    assert all(tuple(s[1]) in waltz_nodes for s in g.meta["walk"])
+    ref = load_dance(next(Path(corpus).glob("dances/*.npz")))
+    s = generate(music, seed=0, bundle=bundle, style_clip=ref)
+    assert s.meta["style_genre"] in bundle.genres
+    node = bundle.graph.nodes[0]
+    p = generate(music, seed=0, bundle=bundle, pinned={3: node})
+    f = p.key_frames[3]
+    assert (int(p.top_codes[f // 16]), int(p.bottom_codes[f // 4]))[1] == node[1]
+    with pytest.raises(ValueError, match="unknown genre"):
+        generate(music, genre="tango", bundle=bundle)
+
+
+def test_long_music_decodes_in_chunks(bundle):
+    tok = bundle.tokenizer
+    rng = np.random.default_rng(0)
+    n_top = 70
+    top = rng.integers(0, tok.k_top, n_top)
+    bottom = rng.integers(0, tok.k_bottom, 4 * n_top)
+    full = decode_codes(tok, top, bottom, 16 * n_top, chunk_top=10_000)
+    chunked = decode_codes(tok, top, bottom, 16 * n_top, chunk_top=16, margin_top=8)
+    # the decoder's receptive field is inside the margin: chunking changes nothing visible
+    assert np.abs(full - chunked).max() < 1e-3
+
+
+def test_helpers():
+    assert list(_key_frames(np.array([0, 2, 5, 9, 9, 30, 200]), 100)) == [0, 5, 9, 30]
+    j = np.zeros((300, 24, 3), np.float32)
+    j[:, :, 1] = np.linspace(0, 0.5, 300)[:, None] + 0.1  # slow drift upwards
+    j[150:160, :, 1] += 0.3  # a jump
+    out = feet_on_floor(j)
+    assert out[..., 1].min() >= 0 and out[:140, 0, 1].max() < 0.05
+    assert out[155, 0, 1] > 0.2  # the jump stays a jump
+    assert _parse_pins(["3:1,2"]) == {3: (1, 2)}
+    with pytest.raises(ValueError, match="expected BEAT:TOP,BOTTOM"):
+        _parse_pins(["3-1"])
+
+
+def test_bundle_errors(tmp_path, bundle_dir):
+    with pytest.raises(BundleError, match="not a model bundle"):
+        load_bundle(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"bundle_format": 99}))
+    with pytest.raises(BundleError, match="bundle format 99"):
+        load_bundle(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"bundle_format": 1}))
+    with pytest.raises(BundleError, match="lacks tokenizer"):
+        load_bundle(tmp_path)
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "rdkit_dance.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_generate_writes_files_that_open(bundle_dir, music, tmp_path):
+    out = tmp_path / "d.npz"
+    r = _cli("generate", music, "--out", out, "--bvh", tmp_path / "d.bvh", "--video",
+             tmp_path / "d.mp4", "--models", bundle_dir, "--seed", "2", "--max-duration", "4",
+             "--quiet")
+    assert r.returncode == 0, r.stderr
+    with np.load(out) as z:
+        assert z["joints"].shape[1:] == (24, 3) and z["joints"].dtype == np.float32
+        for k in ("fps", "beat_frames", "key_frames", "top_codes", "bottom_codes", "genre", "seed",
+                  "music"):
+            assert k in z.files, k
+        assert int(z["seed"]) == 2
+    import bvh  # independent parser (PyPI)
+    mocap = bvh.Bvh((tmp_path / "d.bvh").read_text())
+    assert mocap.nframes == len(np.load(out)["joints"]) and "lwrist" in mocap.get_joints_names()
+    from rdkit_dance.animate import probe_streams
+    streams = probe_streams(tmp_path / "d.mp4")
+    assert streams["video"] and streams["audio"]
+
+
+def _silent(path, seconds, sr=22050):
+    import soundfile as sf
+    sf.write(path, np.zeros(int(seconds * sr), np.float32), sr)
+
+
+@pytest.mark.parametrize("case", ["missing", "corrupt", "silent", "short", "genre", "bundle",
+                                  "suffix"])
+def test_cli_bad_input_one_line_no_output(case, bundle_dir, music, tmp_path):
+    out = tmp_path / "d.npz"
+    src, extra = music, []
+    if case == "missing":
+        src = tmp_path / "nope.wav"
+    elif case == "corrupt":
+        src = tmp_path / "bad.wav"
+        src.write_text("this is not audio")
+    elif case == "silent":
+        src = tmp_path / "silence.wav"
+        _silent(src, 10)
+    elif case == "short":
+        import soundfile as sf
+        y, sr = sf.read(music)
+        src = tmp_path / "short.wav"
+        sf.write(src, y[:sr], sr)  # one second
+    elif case == "genre":
+        extra = ["--genre", "tango"]
+    elif case == "suffix":
+        out = tmp_path / "d.txt"
+    models = tmp_path / "no_bundle" if case == "bundle" else bundle_dir
+    r = _cli("generate", src, "--out", out, "--models", models, "--quiet", *extra)
+    assert r.returncode == 2
+    err = r.stderr.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert err.startswith("rdkit-dance generate: error:")
+    expected = {"missing": "no such music file", "corrupt": "bad.wav", "silent": "beat",
+                "short": "beat", "genre": "unknown genre 'tango'", "bundle": "not a model bundle",
+                "suffix": "must end in .npz"}[case]
+    assert expected in err, err
+    assert not out.exists() and not list(tmp_path.glob("*.tmp"))
+
+
+def test_cli_demo_and_render(bundle_dir, tmp_path, monkeypatch):
+    r = _cli("demo", "--out", tmp_path / "demo", "--models", bundle_dir, "--quiet")
+    assert r.returncode == 0, r.stderr
+    files = sorted(p.name for p in (tmp_path / "demo").iterdir())
+    assert files == ["demo_dance.bvh", "demo_dance.mp4", "demo_dance.npz"]
+    r = _cli("render", tmp_path / "demo" / "demo_dance.npz", "--gif", tmp_path / "x.gif",
+             "--width", "160", "--height", "128", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "x.gif").stat().st_size > 1000
+    r = _cli("render", tmp_path / "missing.npz", "--quiet")
+    assert r.returncode == 2 and "no such file" in r.stderr
