@@ -15,10 +15,12 @@ import sys
 
 # Modules that add sub-commands, in the order they appear in ``--help``.
 _COMMAND_MODULES = [
+    "rdkit_dance.pipeline",
     "rdkit_dance.synth",
     "rdkit_dance.audio",
     "rdkit_dance.metrics",
     "rdkit_dance.graph",
+    "rdkit_dance.train",
     "rdkit_dance.aist",
 ]
 
