@@ -407,4 +407,6 @@ def test_follow_path_smoothing_keeps_a_steady_walk_exact():
     walk = np.stack([np.linspace(0.0, 6.0, 240), np.linspace(1.0, -1.0, 240)], axis=1)
     np.testing.assert_allclose(animate._smooth_path(walk, sigma=30.0), walk, atol=1e-9)
     jitter = walk + 0.05 * np.sin(np.arange(240))[:, None]  # fast wobble: smoothed away
-    assert np.abs(animate._smooth_path(jitter, sigma=30.0) - walk).max() < 0.01
+    err = np.abs(animate._smooth_path(jitter, sigma=30.0) - walk)
+    assert err[30:-30].max() < 0.002
+    assert err.max() < 0.05  # the ends stay pinned to where the dancer really is
