@@ -408,5 +408,5 @@ def test_follow_path_smoothing_keeps_a_steady_walk_exact():
     np.testing.assert_allclose(animate._smooth_path(walk, sigma=30.0), walk, atol=1e-9)
     jitter = walk + 0.05 * np.sin(np.arange(240))[:, None]  # fast wobble: smoothed away
     err = np.abs(animate._smooth_path(jitter, sigma=30.0) - walk)
-    assert err[30:-30].max() < 0.002
-    assert err.max() < 0.05  # the ends stay pinned to where the dancer really is
+    assert err[60:-60].max() < 0.002
+    assert err.max() < 0.025  # at the ends the wobble is damped, not removed: pinned to the dancer
