@@ -178,19 +178,30 @@ class _Source:
             self._sf_error = exc
             self._open_ffmpeg()
 
+    def _sf_reason(self) -> str:
+        # libsndfile's own words without its "Error opening 'path': " prefix; for data it
+        # cannot parse it sometimes says "File does not exist", which would mislead.
+        exc = self._sf_error
+        msg = getattr(exc, "error_string", None) or str(exc)
+        msg = msg.strip().splitlines()[-1].rstrip(".") if msg.strip() else "unknown error"
+        if "does not exist" in msg or "not a regular file" in msg:
+            msg = "unrecognised data"
+        return f"libsndfile: {msg}"
+
     def _open_ffmpeg(self) -> None:
         exe = _ffmpeg_exe()
-        reason = str(self._sf_error).strip().splitlines()[-1] if self._sf_error else ""
+        reason = self._sf_reason()
         if exe is None:
-            raise AudioError(f"{self.path}: not a readable audio file ({reason})")
+            raise AudioError(f"{self.path}: not audio, or corrupt ({reason}; no ffmpeg "
+                             f"to try instead)")
         # Ask ffmpeg for the stream's rate and channels, then decode to float32 on a pipe.
         probe = subprocess.run([exe, "-hide_banner", "-i", str(self.path)],
                                capture_output=True, text=True)
         import re
         m = re.search(r"Audio:.*?(\d+) Hz, ([^,]+)", probe.stderr)
         if not m:
-            raise AudioError(f"{self.path}: not a readable audio file ({reason}; ffmpeg "
-                             f"finds no audio stream)")
+            raise AudioError(f"{self.path}: not audio, or corrupt ({reason}; ffmpeg: no "
+                             f"audio stream)")
         self.sr = int(m.group(1))
         layout = m.group(2).strip()
         self.channels = {"mono": 1, "stereo": 2}.get(layout, 2)
@@ -230,7 +241,8 @@ class _Source:
             proc.stderr.close()
             rc = proc.wait()
         if rc != 0:
-            raise AudioError(f"{self.path}: ffmpeg could not decode it ({err.splitlines()[-1] if err else rc})")
+            last = err.splitlines()[-1] if err else f"exit status {rc}"
+            raise AudioError(f"{self.path}: corrupt audio (ffmpeg: {last})")
 
 
 class _Resampler:
@@ -256,7 +268,7 @@ def _stream(path: Path, sr: int | None, mono: bool, max_duration: float | None
     src = _Source(path)
     sr = src.sr if sr is None else sr
     if src.sr <= 0 or src.channels <= 0:
-        raise AudioError(f"{path}: not a readable audio file (bad header)")
+        raise AudioError(f"{path}: not audio, or corrupt (bad header)")
     if src.frames == 0:
         raise AudioError(f"{path}: audio file is empty (0 samples)")
     limit = None if max_duration is None else int(round(max_duration * src.sr))
@@ -315,10 +327,10 @@ def load_audio(path: str | Path, sr: int | None = 22050, mono: bool = True,
     AudioError
         If the file is missing, empty (0 bytes or 0 samples), not audio, or corrupt.
     """
-    path = Path(path)
-    _check_file(path)
     if sr is not None and (not isinstance(sr, (int, np.integer)) or sr <= 0):
         raise AudioError(f"sr must be a positive integer (Hz) or None, got {sr!r}")
+    path = Path(path)
+    _check_file(path)
     src, blocks = _stream(path, None if sr is None else int(sr), mono, max_duration)
     target = src.sr if sr is None else int(sr)
     parts = list(blocks)
@@ -553,8 +565,12 @@ def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: s
         return none(f"the tracker found {len(frames)} beat in {duration:.2f} s")
     beats = times[frames]
     # Report the tempo of the beats found: the tempogram grid is coarse (lags are whole
-    # frames: about 2 % steps near 160 BPM), the median beat interval is not.
-    tempo = float(60.0 / np.median(np.diff(beats)))
+    # frames: about 2 % steps near 160 BPM). Single intervals are whole frames too, so
+    # take the mean of the intervals within 10 % of the median (skipping gaps and
+    # doubled beats), which averages the rounding out.
+    d = np.diff(beats)
+    med = float(np.median(d))
+    tempo = float(60.0 / np.mean(d[np.abs(d - med) <= 0.1 * med]))
     if local:
         # Clarity per block at that block's beat interval; the median decides.
         per = []

@@ -1,0 +1,317 @@
+"""Music loading and beat tracking: formats, rates, known beats, bad input, long audio, CLI."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+sf = pytest.importorskip("soundfile")
+
+from rdkit_dance import audio  # noqa: E402
+from rdkit_dance.audio import (AudioError, BeatConfig, Music, beat_f_measure,  # noqa: E402
+                               beat_frames, beat_track, load_audio, load_music,
+                               onset_envelope, pulse_clarity)
+from rdkit_dance.synth_music import STYLES, synth_music, write_audio  # noqa: E402
+
+SR = 22050
+
+
+@pytest.fixture(scope="module")
+def track():
+    return synth_music("house", 120, duration=10.0, seed=4)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, track):
+    """The same track as wav/flac/ogg (and mp3 where libsndfile encodes it), stereo, and
+    at 44.1 kHz, 48 kHz and 8 kHz."""
+    import soxr
+    d = tmp_path_factory.mktemp("audio")
+    out = {}
+    for suffix in (".wav", ".flac", ".ogg", ".mp3"):
+        try:
+            out[suffix] = write_audio(d / f"t{suffix}", track.y, SR)
+        except ValueError:                    # no MP3 encoder in this libsndfile
+            pass
+    stereo = np.stack([track.y, 0.5 * track.y], axis=1)
+    sf.write(d / "stereo.wav", stereo, SR)
+    out["stereo"] = d / "stereo.wav"
+    for rate in (44100, 48000, 8000):
+        y = soxr.resample(track.y, SR, rate)
+        sf.write(d / f"r{rate}.flac", y, rate)
+        out[rate] = d / f"r{rate}.flac"
+    return out
+
+
+# ----------------------------------------------------------------------------- loading
+
+@pytest.mark.parametrize("suffix", [".wav", ".flac", ".ogg", ".mp3"])
+def test_load_formats(files, track, suffix):
+    if suffix not in files:
+        pytest.skip(f"this libsndfile ({sf.__libsndfile_version__}) cannot encode {suffix}")
+    y, sr = load_audio(files[suffix])
+    assert sr == SR and y.dtype == np.float32 and y.ndim == 1
+    assert abs(len(y) - len(track.y)) < 0.06 * SR      # mp3 adds encoder delay/padding
+    if suffix in (".wav", ".flac"):
+        np.testing.assert_allclose(y, track.y, atol=2 / 32768)
+    m = load_music(files[suffix])
+    assert abs(m.tempo / 120 - 1) < 0.05
+    assert beat_f_measure(track.beat_times, m.beat_times).f_measure >= 0.9
+
+
+def test_stereo_is_averaged(files, track):
+    y, sr = load_audio(files["stereo"])
+    np.testing.assert_allclose(y, 0.75 * track.y, atol=2 / 32768)
+    both, _ = load_audio(files["stereo"], mono=False)
+    assert both.shape == (2, len(track.y))
+    np.testing.assert_allclose(both[1], 0.5 * track.y, atol=2 / 32768)
+
+
+@pytest.mark.parametrize("rate", [44100, 48000, 8000])
+def test_any_rate_is_resampled(files, track, rate):
+    y, sr = load_audio(files[rate])
+    assert sr == SR and abs(len(y) - len(track.y)) <= 2
+    if rate > SR:                                  # nothing lost above 11 kHz... almost
+        assert np.corrcoef(y[: len(track.y)], track.y[: len(y)])[0, 1] > 0.99
+    native, sr_native = load_audio(files[rate], sr=None)
+    assert sr_native == rate and abs(len(native) - 10.0 * rate) <= 2
+    m = load_music(files[rate])
+    assert beat_f_measure(track.beat_times, m.beat_times).f_measure >= 0.9
+
+
+def test_max_duration(files):
+    y, _ = load_audio(files[".wav"], max_duration=2.5)
+    assert len(y) == round(2.5 * SR)
+    m = load_music(files[44100], max_duration=6.0)
+    assert m.duration == pytest.approx(6.0, abs=2 / SR) and m.beat_times.max() < 6.0
+
+
+def test_ffmpeg_fallback_for_formats_libsndfile_lacks(tmp_path, files, track):
+    exe = audio._ffmpeg_exe()
+    if exe is None:
+        pytest.skip("no ffmpeg binary (imageio-ffmpeg not installed)")
+    m4a = tmp_path / "t.m4a"
+    subprocess.run([exe, "-v", "error", "-y", "-i", str(files[".wav"]), "-ac", "2", "-ar",
+                    "44100", str(m4a)], check=True)
+    y, sr = load_audio(m4a)
+    assert sr == SR and abs(len(y) - len(track.y)) < 0.1 * SR
+    assert beat_f_measure(track.beat_times, load_music(m4a).beat_times).f_measure >= 0.9
+
+
+def test_streaming_in_small_blocks_gives_the_same(files, monkeypatch):
+    whole = load_music(files[44100])
+    monkeypatch.setattr(audio, "_BLOCK_SECONDS", 0.37)
+    blocks = load_music(files[44100])
+    np.testing.assert_allclose(blocks.onset_env, whole.onset_env, rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(blocks.beat_times, whole.beat_times)
+
+
+def test_onset_envelope_block_independent(track):
+    env, times = onset_envelope(track.y, SR)
+    st = audio._OnsetStream(SR, BeatConfig())
+    rng = np.random.default_rng(0)
+    i = 0
+    while i < len(track.y):                      # ragged blocks, some shorter than a hop
+        n = int(rng.integers(1, 30000))
+        st.feed(track.y[i:i + n])
+        i += n
+    env2, times2 = st.finish()
+    np.testing.assert_allclose(env2, env, rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(times2, times)
+    assert times[0] == 0.0 and np.allclose(np.diff(times), 256 / SR)
+    # Peaks sit on the beats (the quarter-window timing correction, BeatConfig.time_offset).
+    for t in track.beat_times[1:-1]:
+        k = np.searchsorted(times, t - 0.05)
+        peak = times[k + np.argmax(env[k:k + int(0.1 * SR / 256)])]
+        assert abs(peak - t) < 0.012
+
+
+# ----------------------------------------------------------------------------- beats
+
+@pytest.mark.parametrize("style", sorted(STYLES))
+@pytest.mark.parametrize("tempo", [84.0, 150.0])
+def test_known_beats_are_found(style, tempo):
+    tr = synth_music(style, tempo, duration=12.0, seed=7)
+    found_tempo, beats = beat_track(tr.y, tr.sr)
+    assert abs(found_tempo / tempo - 1) < 0.05
+    score = beat_f_measure(tr.beat_times, beats)
+    assert score.f_measure >= 0.9
+    assert score.median_error <= 0.025
+
+
+def test_local_tempo_follows_a_tempo_change():
+    a = synth_music("house", 100, n_beats=40, seed=1)
+    b = synth_music("popping", 140, n_beats=56, seed=2)
+    y = np.concatenate([a.y, b.y])
+    ref = np.concatenate([a.beat_times, b.beat_times + a.duration])
+    cfg = BeatConfig(local_tempo_after=30.0, tempo_block=12.0)
+    _, beats = beat_track(y, SR, config=cfg)
+    assert beat_f_measure(ref, beats).f_measure >= 0.9
+    assert 60 / np.mean(np.diff(beats[beats < a.duration - 1])) == pytest.approx(100, abs=1)
+    assert 60 / np.mean(np.diff(beats[beats > a.duration + 6])) == pytest.approx(140, abs=1.4)
+
+
+def test_beat_frames_round_to_motion_frames():
+    np.testing.assert_array_equal(beat_frames([0.0, 0.5, 1.0 / 120, 1.0 / 119], fps=60),
+                                  [0, 30, 0, 1])
+    np.testing.assert_array_equal(beat_frames([0.5], fps=30), [15])
+    assert beat_frames([0.5]).dtype == np.int64
+
+
+def test_f_measure_known_cases():
+    ref = np.arange(0, 20, 0.5)
+    assert beat_f_measure(ref, ref).f_measure == 1.0
+    assert beat_f_measure(ref, ref + 0.06).f_measure == 1.0
+    assert beat_f_measure(ref, ref + 0.06).median_error == pytest.approx(0.06)
+    assert beat_f_measure(ref, ref + 0.08).f_measure == 0.0
+    half = beat_f_measure(ref, ref[::2])              # half tempo: precision 1, recall 1/2
+    assert half.precision == 1.0 and half.recall == pytest.approx(0.5, abs=0.03)
+    assert half.f_measure == pytest.approx(2 / 3, abs=0.02)
+    # One-to-one: two estimates inside one window count once.
+    s = beat_f_measure([10.0], [9.97, 10.02], skip=0)
+    assert s.n_matched == 1 and s.precision == 0.5
+    # The first 5 s are skipped as in mir_eval, unless skip=0.
+    assert beat_f_measure(ref, ref[ref >= 5]).f_measure == 1.0
+    assert beat_f_measure(ref, ref[ref >= 5], skip=0).f_measure < 1.0
+    assert beat_f_measure(ref, []).f_measure == 0.0
+
+
+def test_pulse_clarity_separates_beats_from_noise(track):
+    env, _ = onset_envelope(track.y, SR)
+    period = 60 / 120 * SR / 256
+    assert pulse_clarity(env, period) > 0.4
+    noise = np.random.default_rng(0).standard_normal(10 * SR).astype(np.float32) * 0.3
+    assert pulse_clarity(onset_envelope(noise, SR)[0], period) < 0.1
+
+
+# ----------------------------------------------------------------------------- Music
+
+def test_music_from_file_array_pair_and_track(files, track):
+    m = load_music(files[".flac"], fps=60)
+    assert isinstance(m, Music) and m.path == str(files[".flac"])
+    assert m.sr == SR and m.duration == pytest.approx(10.0, abs=1 / SR)
+    assert m.y is not None and len(m.y) == len(track.y)
+    np.testing.assert_array_equal(m.beat_frames, np.round(m.beat_times * 60))
+    assert len(m.onset_env) == len(m.onset_times) and m.onset_times[0] == 0.0
+    assert m.n_frames == 600 and repr(m).startswith("Music(")
+    for other in (load_music(track.y), load_music((track.y, SR)), load_music(track)):
+        assert other.path is None
+        np.testing.assert_allclose(other.beat_times, m.beat_times, atol=0.012)
+    up = load_music((synth_music("house", 120, duration=10.0, seed=4, sr=44100).y, 44100))
+    assert up.sr == SR
+    assert beat_f_measure(track.beat_times, up.beat_times).f_measure >= 0.9
+    j = m.to_json()
+    assert json.loads(json.dumps(j))["beat_frames"] == m.beat_frames.tolist()
+    assert load_music(files[".wav"], fps=30).beat_frames.tolist() == \
+        np.round(m.beat_times * 30).astype(int).tolist()
+
+
+def test_keep_audio_limit(files):
+    assert load_music(files[".wav"], keep_audio=5.0).y is None
+    assert load_music(files[".wav"], keep_audio=None).y is not None
+
+
+# ----------------------------------------------------------------------------- bad input
+
+@pytest.fixture(scope="module")
+def bad(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    (d / "text.wav").write_text("this is not audio\n" * 50)
+    (d / "zero.wav").write_bytes(b"")
+    sf.write(d / "nosamples.wav", np.zeros(0, np.float32), SR)
+    sf.write(d / "silence.wav", np.zeros(10 * SR, np.float32), SR)
+    sf.write(d / "quiet.wav", np.full(10 * SR, 1e-5, np.float32), SR, subtype="FLOAT")
+    rng = np.random.default_rng(0)
+    sf.write(d / "noise.wav", 0.3 * rng.standard_normal(10 * SR), SR)
+    t = np.arange(10 * SR) / SR
+    sf.write(d / "tone.wav", 0.5 * np.sin(2 * np.pi * 440 * t), SR)
+    synth_music("house", 120, duration=1.0).write(d / "one_second.wav")
+    (d / "folder.wav").mkdir()
+    return d
+
+
+@pytest.mark.parametrize("name, message", [
+    ("missing.wav", "missing.wav: no such file"),
+    ("folder.wav", "folder.wav: is a folder, not an audio file"),
+    ("zero.wav", "zero.wav: empty file (0 bytes)"),
+    ("text.wav", "text.wav: not audio, or corrupt (libsndfile: Format not recognised"),
+    ("nosamples.wav", "nosamples.wav: audio file is empty (0 samples)"),
+])
+def test_bad_files(bad, name, message):
+    with pytest.raises(AudioError) as exc:
+        load_audio(bad / name)
+    assert message in str(exc.value)
+    with pytest.raises(AudioError) as exc:
+        load_music(bad / name)
+    assert message in str(exc.value)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("silence.wav", "silence.wav: no beat detected (silence: every sample is zero); pass "
+                    "allow_no_beats=True to get an empty beat list instead"),
+    ("quiet.wav", "quiet.wav: no beat detected (silence: peak level -100 dBFS)"),
+    ("noise.wav", "noise.wav: no beat detected (no regular pulse: clarity 0.0"),
+    ("tone.wav", "tone.wav: no beat detected (onsets too weak: 0.0"),
+])
+def test_no_beat(bad, name, message):
+    with pytest.raises(AudioError) as exc:
+        load_music(bad / name)
+    assert message in str(exc.value)
+    m = load_music(bad / name, allow_no_beats=True)
+    assert m.tempo == 0.0 and m.n_beats == 0 and m.beat_frames.dtype == np.int64
+
+
+def test_too_short(bad):
+    with pytest.raises(AudioError, match=r"one_second\.wav: clip is 1\.00 s long, shorter "
+                                         r"than two beats at 60 BPM; beat tracking needs "
+                                         r"at least 2 s"):
+        load_music(bad / "one_second.wav", allow_no_beats=True)
+    with pytest.raises(AudioError, match=r"audio: clip is 0\.50 s long"):
+        beat_track(np.ones(SR // 2, np.float32), SR)
+
+
+def test_bad_arrays():
+    with pytest.raises(AudioError, match=r"audio is empty \(0 samples\)"):
+        load_music(np.zeros(0))
+    with pytest.raises(AudioError, match="audio samples contain NaN or inf"):
+        load_music(np.array([0.0, np.nan] * SR))
+    with pytest.raises(AudioError, match=r"must be \(n,\) or \(channels, n\)"):
+        load_music(np.zeros((2, 2, 2)))
+    with pytest.raises(AudioError, match="sr must be a positive integer"):
+        load_audio("x.wav", sr=0)
+
+
+# ----------------------------------------------------------------------------- CLI, imports
+
+def test_cli_beats_json(files, capsys):
+    from rdkit_dance.cli import main
+    assert main(["beats", str(files[".wav"]), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    m = load_music(files[".wav"])
+    assert out["music"] == str(files[".wav"]) and out["fps"] == 60.0
+    assert out["tempo"] == pytest.approx(m.tempo, abs=1e-3)
+    np.testing.assert_allclose(out["beat_times"], m.beat_times, atol=1e-6)
+    assert out["beat_frames"] == m.beat_frames.tolist()
+    assert main(["beats", str(files[".wav"])]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("# ") and "BPM" in lines[0]
+    assert [float(x.split()[0]) for x in lines[2:]] == pytest.approx(m.beat_times, abs=1e-3)
+
+
+def test_cli_bad_file_is_one_line(tmp_path, capsys):
+    from rdkit_dance.cli import main
+    assert main(["beats", str(tmp_path / "nope.mp3")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"rdkit-dance beats: error: {tmp_path / 'nope.mp3'}: no such file"
+
+
+def test_import_is_light():
+    code = ("import sys, rdkit_dance.audio, rdkit_dance.synth_music; "
+            "print(sorted(m for m in ('librosa', 'soundfile', 'scipy', 'numba', 'torch') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
