@@ -461,6 +461,7 @@ def register_train_cli(train_subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=None, help="override the preset's steps")
     p.add_argument("--no-resume", action="store_true", help="ignore a saved training state")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     # Accepted (and unused) so `train style` and `train interpolator` take the same flags.
     p.add_argument("--tokenizer", default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=_cli_train_style)
@@ -468,7 +469,7 @@ def register_train_cli(train_subparsers: Any) -> None:
 
 def _cli_train_style(args: Any) -> int:
     model = train_style(args.data, args.out, preset=args.preset, seed=args.seed,
-                        steps=args.steps, resume=not args.no_resume)
+                        steps=args.steps, resume=not args.no_resume, progress=not args.quiet)
     m = json.loads((Path(args.out) / METRICS_FILE).read_text())
     acc = m["heldout"].get("clip_accuracy")
     print(f"style encoder ({len(model.genres)} genres, S = {model.dim}-d) -> "
