@@ -402,3 +402,41 @@ def test_training_learns_the_ramps(tmp_path):
     _, _, m = train_on_codes(clips, tmp_path, tc, bc, progress=False, strides=(1,))
     b = m["bottom"]
     assert b["greedy"]["interior"] > b["copy_endpoint"]["interior"] + 0.1, b
+
+
+def test_train_commands_end_to_end_on_a_corpus(tmp_path):
+    """`train style` and `train interpolator` on a small synthetic corpus with an untrained
+    tokenizer (the codes are valid either way): beats come from the manifest, spans from the
+    codes, the models folder is self-contained and interpolate_dance runs on it."""
+    import argparse
+
+    from rdkit_dance import train
+    from rdkit_dance.datasets import load_corpus
+    from rdkit_dance.interpolator import clip_beat_frames, load_interpolators
+    from rdkit_dance.style import StyleEncoder
+    from rdkit_dance.synth import make_corpus
+    from rdkit_dance.vqvae import Tokenizer
+    make_corpus(tmp_path / "corpus", n_clips=8, seed=0, duration=5.0, dances_per_track=1)
+    Tokenizer.create("tiny", seed=0).save(tmp_path / "tok")
+    parser = argparse.ArgumentParser()
+    train.register_cli(parser.add_subparsers())
+
+    def run(*argv):
+        args = parser.parse_args(["train", *argv])
+        assert args.func(args) == 0
+
+    run("style", "--data", str(tmp_path / "corpus"), "--out", str(tmp_path / "style"),
+        "--steps", "2", "--quiet")
+    run("interpolator", "--data", str(tmp_path / "corpus"), "--tokenizer", str(tmp_path / "tok"),
+        "--style", str(tmp_path / "style"), "--out", str(tmp_path / "models"), "--steps", "2",
+        "--quiet")
+    m = json.loads((tmp_path / "models" / "metrics.json").read_text())
+    assert m["steps"] == {"top": 2, "bottom": 2} and m["bottom"]["n_spans"] > 0
+    clip = load_corpus(tmp_path / "corpus").clips[0]
+    beats = clip_beat_frames(clip, clip.load_dance())
+    assert np.array_equal(beats, np.round(np.asarray(clip.extra["beat_times"]) * 60).astype(int))
+    top_m, bot_m = load_interpolators(tmp_path / "models")
+    style = StyleEncoder.load(tmp_path / "models")
+    top, bottom = interpolate_dance(top_m, bot_m, beats[:4], [(0, 0), (1, 1), (2, 2), (3, 3)],
+                                    300, style.style_for_genre(clip.genre))
+    assert top.shape == (19,) and bottom.shape == (75,)
