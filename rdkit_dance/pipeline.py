@@ -189,20 +189,23 @@ def decode_codes(tokenizer: Any, top_codes: np.ndarray, bottom_codes: np.ndarray
 def feet_on_floor(joints: np.ndarray, fps: float = FPS, window_s: float = 2.0) -> np.ndarray:
     """Put the feet on the floor without flattening jumps.
 
-    The velocity decoder's vertical root speed integrates to a slow drift. Subtracting a
-    running minimum-foot-height curve smoothed over ``window_s`` seconds removes the drift
-    (and any sinking) while a jump, shorter than the window, stays a jump. A final shift makes
+    The velocity decoder's vertical root speed integrates to a slow drift. The floor under
+    the dancer is estimated as the morphological opening (running minimum, then running
+    maximum, over ``window_s`` seconds) of the lowest foot joint's height: it follows slow
+    drift exactly (ramps survive an opening) but not a jump shorter than the window, so
+    subtracting it removes drift and sinking while a jump stays a jump. A final shift makes
     sure no joint is below y = 0.
     """
-    from scipy.ndimage import gaussian_filter1d, minimum_filter1d
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d, minimum_filter1d
 
     from .skeleton import joint_index
     j = np.array(joints, dtype=np.float32, copy=True)
     feet = [joint_index(n) for n in ("lankle", "rankle", "ltoes", "rtoes")]
     low = j[:, feet, 1].min(axis=1).astype(np.float64)
     w = max(1, int(window_s * fps))
-    floor = gaussian_filter1d(minimum_filter1d(low, size=w, mode="nearest"), sigma=w / 4,
+    opened = maximum_filter1d(minimum_filter1d(low, size=w, mode="nearest"), size=w,
                               mode="nearest")
+    floor = gaussian_filter1d(opened, sigma=fps / 10, mode="nearest")  # no steps at corners
     j[..., 1] -= floor[:, None].astype(np.float32)
     j[..., 1] -= min(0.0, float(j[..., 1].min()))
     return j
