@@ -16,10 +16,11 @@ Prints the figures recorded in ``docs/interpolator.md``:
 Usage::
 
     python benchmarks/bench_interpolator.py                      # sample corpus, 2 threads
-    python benchmarks/bench_interpolator.py --data DIR --tokenizer DIR --ablations --json out.json
+    python benchmarks/bench_interpolator.py --ablations --seeds 0 1 2    # docs/interpolator.md
+    python benchmarks/bench_interpolator.py --data DIR --tokenizer DIR --json out.json
 
-Without ``--data`` the sample corpus is regenerated (``rdkit_dance.synth.make_corpus``) unless
-``data/samples`` holds a ``corpus.json``; without ``--tokenizer`` the bundled tiny tokenizer
+Without ``--data`` the sample corpus is regenerated at its default size (24 clips of 24 s,
+``rdkit_dance.synth.make_corpus``, a few seconds); without ``--tokenizer`` the bundled tiny tokenizer
 (``data/samples/bundle/tokenizer``) is used, or a tiny one is trained first (its time is not
 part of the target).
 """
@@ -38,11 +39,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def _corpus(args: argparse.Namespace, work: Path) -> Path:
     if args.data:
         return Path(args.data)
-    if (ROOT / "data" / "samples" / "corpus.json").is_file() and not args.fresh_corpus:
-        return ROOT / "data" / "samples"
+    # The sample corpus at its default size (what `rdkit-dance synth --out DIR` makes).
     from rdkit_dance.synth import make_corpus
     out = work / "corpus"
-    make_corpus(out, n_clips=args.n_clips, seed=args.seed)
+    make_corpus(out, n_clips=args.n_clips, seed=0)
     return out
 
 
@@ -130,10 +130,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", help="work folder (default: a temporary one)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads (the target: 2 cores)")
-    p.add_argument("--n-clips", type=int, default=48, help="clips when regenerating the corpus")
-    p.add_argument("--fresh-corpus", action="store_true", help="regenerate even if data/samples exists")
+    p.add_argument("--n-clips", type=int, default=24, help="clips of the regenerated corpus")
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="seeds for the alpha = 2 vs 0 comparison (default: --seed only)")
     p.add_argument("--ablations", action="store_true", help="also attention='plain' and no style")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="steps per level instead of the preset's (for a quick check)")
     p.add_argument("--json", help="write all figures here")
     p.add_argument("--figures", help="write the mask and f(x) pictures of docs/interpolator.md "
                                      "to this folder and exit")
@@ -154,23 +157,27 @@ def main(argv: list[str] | None = None) -> int:
           (f" (trained here in {tok_seconds:.0f} s, not counted)" if tok_seconds else ""))
 
     t = time.perf_counter()
-    train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False, progress=False)
+    train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False, progress=False,
+                steps=args.steps)
     style_s = time.perf_counter() - t
+
+    def run(folder: str, seed: int, **kw):
+        return train_interpolator(data, tok_dir, work / folder, seed=seed, resume=False,
+                                  progress=False, steps=args.steps,
+                                  **({"style_dir": work / "style"} | kw))
+
     t = time.perf_counter()
-    runs = {"alpha=2 (paper)": train_interpolator(data, tok_dir, work / "alpha2", seed=args.seed,
-                                                  style_dir=work / "style", resume=False,
-                                                  progress=False)}
+    runs = {"alpha=2 (paper)": run("alpha2", args.seed)}
     interp_s = time.perf_counter() - t
-    runs["alpha=0 (plain CE)"] = train_interpolator(data, tok_dir, work / "alpha0", seed=args.seed,
-                                                    style_dir=work / "style", alpha=0.0,
-                                                    resume=False, progress=False)
+    runs["alpha=0 (plain CE)"] = run("alpha0", args.seed, alpha=0.0)
     if args.ablations:
-        runs["attention=plain"] = train_interpolator(data, tok_dir, work / "plain", seed=args.seed,
-                                                     style_dir=work / "style", attention="plain",
-                                                     resume=False, progress=False)
-        runs["use_style=False"] = train_interpolator(data, tok_dir, work / "nostyle",
-                                                     seed=args.seed, use_style=False,
-                                                     resume=False, progress=False)
+        runs["attention=plain"] = run("plain", args.seed, attention="plain")
+        runs["use_style=False"] = run("nostyle", args.seed, use_style=False, style_dir=None)
+    seeds = [s for s in (args.seeds or []) if s != args.seed]
+    alpha_runs = {2.0: [runs["alpha=2 (paper)"]], 0.0: [runs["alpha=0 (plain CE)"]]}
+    for seed in seeds:
+        for a in (2.0, 0.0):
+            alpha_runs[a].append(run(f"alpha{a:g}_seed{seed}", seed, alpha=a))
     style_m = json.loads((work / "style" / "metrics.json").read_text())
     speed = _throughput(work / "alpha2", data, tok_dir, args.repeats)
 
@@ -188,6 +195,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'run':<24} bottom near  middle   b(TF)   top     copy-endpoint b / near")
     for name, r in runs.items():
         print(_row(name, r))
+    if seeds:
+        print(f"\nalpha = 2 vs 0 over seeds {[args.seed] + seeds}: bottom greedy accuracy, "
+              "mean (min..max)")
+        for a, rs in alpha_runs.items():
+            cells = []
+            for key in ("near_ends", "middle", "interior"):
+                v = [r["bottom"]["greedy"][key] for r in rs]
+                cells.append(f"{key} {sum(v) / len(v):.3f} ({min(v):.3f}..{max(v):.3f})")
+            print(f"  alpha={a:g}: " + ", ".join(cells))
     print(f"\ndecoding {speed['n_spans']} held-out bottom spans ({speed['generated_codes']} codes): "
           f"batched {speed['batched_codes_per_s']:.0f} codes/s, one at a time "
           f"{speed['one_by_one_codes_per_s']:.0f} codes/s (x{speed['speedup']})")
@@ -196,6 +212,8 @@ def main(argv: list[str] | None = None) -> int:
             "threads": args.threads, "style_seconds": style_s, "interpolator_seconds": interp_s,
             "style": style_m["heldout"], "runs": {k: {lv: v[lv] for lv in ("top", "bottom")}
                                                   for k, v in runs.items()},
+            "alpha_seeds": {str(a): [{lv: r[lv]["greedy"] for lv in ("top", "bottom")} for r in rs]
+                            for a, rs in alpha_runs.items()},
             "throughput": speed}, indent=1))
     return 0
 
