@@ -22,6 +22,7 @@ _COMMAND_MODULES = [
     "rdkit_dance.graph",
     "rdkit_dance.train",
     "rdkit_dance.aist",
+    "rdkit_dance.tables",
 ]
 
 
