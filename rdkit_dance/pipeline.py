@@ -186,6 +186,55 @@ def decode_codes(tokenizer: Any, top_codes: np.ndarray, bottom_codes: np.ndarray
     return from_root_relative(rel, vel, np.zeros(3), fps=FPS).astype(np.float32)
 
 
+def rigid_bones(joints: np.ndarray) -> np.ndarray:
+    """Give decoded joints a rigid SMPL-24 skeleton (rest bone lengths, rigid pelvis/chest).
+
+    A decoder predicts each joint on its own, so bones stretch by millimetres from frame to
+    frame; a real body does not, and BVH (rotations on fixed offsets) cannot say it. Walking
+    the hierarchy from the root: a joint with one child keeps the bone's direction with the
+    rest length, ``p_k = p_parent + |offset_k| * unit(q_k - q_parent)``; a joint with several
+    children (pelvis, chest) gets the rotation that best fits its children (Kabsch) and places
+    them at their rest offsets, so the hips and shoulders stay a rigid frame. The result is
+    exactly representable as rotations on the SMPL-24 hierarchy (lossless BVH export).
+
+    Parameters
+    ----------
+    joints : np.ndarray [shape=(T, 24, 3)]
+
+    Returns
+    -------
+    np.ndarray [shape=(T, 24, 3)], float32
+    """
+    from .skeleton import OFFSETS, PARENTS, children
+    q = np.asarray(joints, dtype=np.float64)
+    out = np.empty_like(q)
+    out[:, 0] = q[:, 0]
+    done = {0}
+    for p, kids in enumerate(children(PARENTS)):
+        if not kids:
+            continue
+        if len(kids) == 1:
+            k = kids[0]
+            d = q[:, k] - q[:, p]
+            n = np.linalg.norm(d, axis=-1, keepdims=True)
+            rest = OFFSETS[k] / np.linalg.norm(OFFSETS[k])
+            unit = np.where(n > 1e-9, d / np.maximum(n, 1e-12), rest)  # degenerate: rest dir
+            out[:, k] = out[:, p] + np.linalg.norm(OFFSETS[k]) * unit
+        else:
+            A = OFFSETS[kids]                                  # (n, 3) rest offsets
+            B = q[:, kids] - q[:, p][:, None]                  # (T, n, 3) observed
+            H = np.einsum("ni,tnj->tij", A, B)                 # cross-covariance
+            U, _, Vt = np.linalg.svd(H)
+            sign = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
+            D = np.zeros((len(q), 3, 3))
+            D[:, 0, 0] = D[:, 1, 1] = 1.0
+            D[:, 2, 2] = sign
+            R = np.einsum("tji,tjk,tlk->til", Vt, D, U)        # R = V D U^T: maps A onto B
+            out[:, kids] = out[:, p][:, None] + np.einsum("tij,nj->tni", R, A)
+        done.update(kids)
+    return out.astype(np.float32)
+
+
 def feet_on_floor(joints: np.ndarray, fps: float = FPS, window_s: float = 2.0) -> np.ndarray:
     """Put the feet on the floor without flattening jumps.
 
@@ -215,7 +264,7 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
              pinned: Mapping[int, Any] | None = None, bundle: Bundle | str | Path | None = None,
              temperature: float = 1.0, no_repeat: bool = True, interp_temperature: float = 0.0,
              dead_end: str = "nearest", max_duration: float | None = None,
-             music_obj: Any = None) -> Dance:
+             rigid: bool = True) -> Dance:
     """Make a dance for a piece of music (SPEC sections 1 and 7).
 
     Parameters
@@ -244,6 +293,8 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         What the walk does at a key motion with no way on.
     max_duration : float, optional
         Use only the first seconds of the music.
+    rigid : bool
+        Give the decoded joints fixed SMPL-24 bone lengths (:func:`rigid_bones`).
 
     Returns
     -------
@@ -315,9 +366,12 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
                                     seed=seed if interp_temperature > 0 else None)
     timings["interpolate"] = time.perf_counter() - t
 
-    # 4. Codes -> joints, root path from the velocity decoder, feet on the floor.
+    # 4. Codes -> joints, root path from the velocity decoder, rigid bones, feet on the floor.
     t = time.perf_counter()
-    joints = feet_on_floor(decode_codes(bundle.tokenizer, top, bottom, n_frames))
+    joints = decode_codes(bundle.tokenizer, top, bottom, n_frames)
+    if rigid:
+        joints = rigid_bones(joints)
+    joints = feet_on_floor(joints)
     timings["decode"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
 

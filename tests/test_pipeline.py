@@ -17,7 +17,7 @@ torch = pytest.importorskip("torch")
 
 from rdkit_dance import load_dance  # noqa: E402
 from rdkit_dance.pipeline import (BundleError, _key_frames, _parse_pins, decode_codes,  # noqa: E402
-                                  feet_on_floor, generate, load_bundle, train_all)
+                                  feet_on_floor, generate, load_bundle, rigid_bones, train_all)
 
 
 @pytest.fixture(scope="session")
@@ -72,6 +72,9 @@ def test_generate_is_deterministic_and_on_beat(bundle, music):
     assert [(int(a.top_codes[f // 16]), int(a.bottom_codes[f // 4])) for f in a.key_frames][1:-1] != []
     assert all(int(a.bottom_codes[f // 4]) == n[1] for f, n in zip(a.key_frames, walk_nodes))
     assert a.joints[..., 1].min() >= -1e-6  # feet on (not under) the floor
+    a.save(Path(a.meta["bundle"]).parent / "a.bvh")
+    back = load_dance(Path(a.meta["bundle"]).parent / "a.bvh")
+    assert np.abs(back.joints - a.joints).max() < 0.005  # rigid bones: lossless BVH
 
 
 def test_genre_style_clip_and_pins(bundle, music, corpus):
@@ -113,6 +116,18 @@ def test_helpers():
     assert _parse_pins(["3:1,2"]) == {3: (1, 2)}
     with pytest.raises(ValueError, match="expected BEAT:TOP,BOTTOM"):
         _parse_pins(["3-1"])
+
+
+def test_rigid_bones():
+    from rdkit_dance.skeleton import bone_lengths, forward_kinematics, REST_POSITIONS
+    rng = np.random.default_rng(0)
+    j = forward_kinematics(rng.normal(scale=0.4, size=(30, 72)), rng.normal(size=(30, 3)))
+    assert np.abs(rigid_bones(j) - j).max() < 1e-5  # FK motion is already rigid: unchanged
+    noisy = j + rng.normal(scale=0.01, size=j.shape)
+    r = rigid_bones(noisy)
+    np.testing.assert_allclose(bone_lengths(r), np.broadcast_to(bone_lengths(REST_POSITIONS), (30, 23)),
+                               atol=1e-5)
+    assert np.abs(r - j).max() < 0.1  # still the same pose
 
 
 def test_bundle_errors(tmp_path, bundle_dir):
