@@ -106,7 +106,8 @@ from rdkit_dance.audio import load_music
 m = load_music(sys.argv[1], keep_audio=float(sys.argv[2]))
 dt = time.perf_counter() - t0
 np.save(sys.argv[3], m.beat_times)
-print(json.dumps(dict(seconds=dt, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # KiB on Linux -> MiB
+print(json.dumps(dict(seconds=dt, peak_rss_mb=rss,
                       duration=m.duration, beats=m.n_beats, tempo=m.tempo,
                       kept_audio=m.y is not None, onset_values=len(m.onset_env))))
 """

@@ -29,9 +29,9 @@ functions that use them.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
+import re
 import shutil
 import subprocess
 from dataclasses import dataclass
@@ -41,8 +41,8 @@ from typing import Any, Iterator
 import numpy as np
 
 __all__ = ["AudioError", "BeatConfig", "BeatScore", "Music", "load_audio", "load_music",
-           "beat_track", "beat_frames", "beat_f_measure", "onset_envelope", "pulse_clarity", "MIN_DURATION",
-           "register_cli"]
+           "beat_track", "beat_frames", "beat_f_measure", "onset_envelope", "pulse_clarity",
+           "MIN_DURATION", "register_cli"]
 
 # Shortest clip accepted for beat tracking: two beats at 60 BPM. Below this there is no
 # tempo to speak of (and librosa's tempo estimate looks at 8 s windows anyway).
@@ -197,7 +197,6 @@ class _Source:
         # Ask ffmpeg for the stream's rate and channels, then decode to float32 on a pipe.
         probe = subprocess.run([exe, "-hide_banner", "-i", str(self.path)],
                                capture_output=True, text=True)
-        import re
         m = re.search(r"Audio:.*?(\d+) Hz, ([^,]+)", probe.stderr)
         if not m:
             raise AudioError(f"{self.path}: not audio, or corrupt ({reason}; ffmpeg: no "
@@ -380,11 +379,12 @@ class _OnsetStream:
             self.peak = max(self.peak, float(np.max(np.abs(x))))
         self.n_samples += len(x)
         self.buf = np.concatenate([self.buf, x])
-        n_frames = 1 + (len(self.buf) - self.n_fft) // self.hop if len(self.buf) >= self.n_fft else 0
-        if n_frames <= 0:
+        if len(self.buf) < self.n_fft:
             return
+        n_frames = 1 + (len(self.buf) - self.n_fft) // self.hop
         from scipy.fft import rfft
-        frames = np.lib.stride_tricks.sliding_window_view(self.buf, self.n_fft)[::self.hop][:n_frames]
+        view = np.lib.stride_tricks.sliding_window_view(self.buf, self.n_fft)
+        frames = view[::self.hop][:n_frames]
         spec = rfft(frames * self.window, axis=1)
         power = (spec.real ** 2 + spec.imag ** 2).astype(np.float32)
         mel = power @ self.mel.T                                           # (n_frames, n_mels)
