@@ -256,7 +256,7 @@ def draw_graph(graph: TransitionGraph, ax: Any = None, thumbnails: Thumbnails | 
         # Figures about half the typical distance between neighbouring nodes.
         if len(xy) > 1:
             d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(len(xy)) * 1e9
-            h = float(np.clip(0.8 * np.median(d.min(1)), 0.02 * extent, 0.12 * extent))
+            h = float(np.clip(1.2 * np.median(d.min(1)), 0.04 * extent, 0.12 * extent))
         else:
             h = 0.1
         for n in shown[:max_thumbnails]:
