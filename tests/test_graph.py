@@ -704,3 +704,36 @@ def test_real_tokenizer_end_to_end(synth_corpus):
     assert thumbs(g.nodes[0]).shape[1:] == (24, 3)
     ax = draw_graph(g, thumbnails=thumbs, max_thumbnails=3)
     plt.close(ax.figure)
+
+
+def test_walk_on_isolated_nodes_only():
+    # Three one-beat dances: three key motions, no edge at all. Every step is a dead end.
+    g = build_graph([clip("a", "pop", [A]), clip("b", "pop", [B]), clip("c", "pop", [C])])
+    assert g.summary()["isolated"] == 3
+    vec = codebook_vectors(np.arange(10.0)[:, None], np.zeros((10, 1)))
+    for dead_end, v in (("restart", None), ("nearest", vec)):
+        w = walk(g, 12, seed=0, dead_end=dead_end, code_vectors=v)
+        check_walk_valid(g, w, 12)
+        assert w.dead_ends == 11
+        assert all(a != b for a, b in zip(w.nodes, w.nodes[1:]))   # never repeats
+    w = walk(build_graph([clip("a", "pop", [A])]), 4)
+    assert w.nodes == [A] * 4 and w.counts()["stay"] == 3
+
+
+def test_editor_strip_uses_decode(small):
+    from rdkit_dance.graph_view import WalkEditor
+    seen = []
+
+    def decode(nodes):                   # e.g. a tokenizer decoding the walk in context
+        seen.append(list(nodes))
+        return [_stick(n) for n in nodes]
+
+    ed = WalkEditor(small.copy(), thumbnails=_stick, decode=decode, genre="pop")
+    assert ed.strip_poses() == []
+    ed.choose(A); ed.choose(B)
+    poses = ed.strip_poses()
+    assert len(poses) == 2 and seen[-1] == [A, B]
+    with pytest.raises(GraphError, match="empty"):
+        WalkEditor(build_graph([]))
+    with pytest.raises(GraphError, match="unknown genre"):
+        WalkEditor(small, genre="tango")
