@@ -32,8 +32,9 @@ import numpy as np
 
 __all__ = [
     "KeyMotion", "ClipCodes", "GraphError", "TransitionGraph", "Walk", "Step",
-    "key_motions_at", "build_graph", "build_graph_from_corpus", "walk",
-    "codebook_vectors", "tokenizer_code_vectors", "recovery", "recovery_from_arrays",
+    "key_motions_at", "build_graph", "build_graph_from_corpus", "clip_codes_from_corpus",
+    "oracle_codes", "walk", "codebook_vectors", "tokenizer_code_vectors", "recovery",
+    "recovery_from_arrays", "load_generator_graph", "true_beat_frames", "true_key_poses",
     "TOP_RATE", "BOTTOM_RATE", "FORMAT",
 ]
 
@@ -836,8 +837,6 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
         start_node = graph.check_node(start, "start")
         if 0 in pins and pins[0] != start_node:
             raise GraphError(f"start {start_node} conflicts with pinned[0] = {pins[0]}")
-    elif isinstance(start, str) or start is None:
-        pass
     ch = _chain(graph, genre, temperature, no_repeat)
     vectors = _code_space(graph, code_vectors) if (dead_end == "nearest" and code_vectors) \
         else None
@@ -1310,7 +1309,7 @@ def oracle_codes(corpus: Any) -> Callable[[Any, Any], tuple[np.ndarray, np.ndarr
     return codes
 
 
-def load_generator_graph(corpus: Any) -> dict[str, tuple[list[int], np.ndarray]]:
+def load_generator_graph(corpus: Any) -> dict[str, tuple[list[str], np.ndarray]]:
     """The sample corpus's true key-pose chains: ``{genre: (key pose names, T (K, K))}``.
 
     Reads ``generator_graph.json`` in the corpus folder (written by
