@@ -794,8 +794,10 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
         ``{beat_index: key_motion}``: the walk goes through these key motions at these beats
         (key-frame editing). Between pins the walk is sampled *conditioned on reaching the
         next pin* (backward messages over the chain, i.e. forward-filtering/backward-sampling
-        on a known target); when a pin cannot be reached along edges, the walk jumps to it and
-        the log says ``pinned-jump``. A pinned key motion may come from outside ``genre``.
+        on a known target). The start and dead-end jumps also prefer key motions from which
+        the next pin can be reached. When a pin cannot be reached along edges, the walk jumps
+        to it and the log says ``pinned-jump``. A pinned key motion may come from outside
+        ``genre``.
     dead_end : 'nearest' or 'restart'
         At a key motion with no admissible out-edge: jump to the nearest key motion in code
         space (needs ``code_vectors``; falls back to 'restart' without) or restart from the
@@ -845,22 +847,44 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
     pin_beats = sorted(pins)
     betas: dict[int, list[np.ndarray]] = {}   # pin beat -> backward messages from prev pin
 
-    def restart_from(cur: int) -> tuple[int, float | None]:
+    def beta_at(t: int) -> np.ndarray | None:
+        """Backward message at beat t towards the next pin after t (None: no pin ahead)."""
+        nxt = next((b for b in pin_beats if b > t), None)
+        if nxt is None:
+            return None
+        if nxt not in betas:
+            prev = max([b for b in pin_beats if b < nxt], default=0)
+            betas[nxt] = ch.backward(idx[pins[nxt]], nxt - prev)
+        return betas[nxt][len(betas[nxt]) - 1 - (nxt - t)]
+
+    def planned(w: np.ndarray, beta: np.ndarray | None) -> np.ndarray:
+        # Jump targets that can still reach the next pin along edges, if there are any.
+        if beta is None:
+            return w
+        wb = w * (beta > 0)
+        return wb if wb.sum() > 0 else w
+
+    def restart_from(cur: int, beta: np.ndarray | None) -> tuple[int, float | None]:
         # Prefer starts that are not themselves dead ends, and not the current key motion;
-        # then any key motion of the genre by frequency.
-        for cand in (ch.start * ch.has_out, ch.start, ch.freq * ch.has_out, ch.freq):
-            c = cand.copy()
-            if cur is not None and no_repeat:
-                c[cur] = 0
-            if c.sum() > 0:
-                return _sample(rng, c)
+        # then any key motion of the genre by frequency. With a pin ahead, first look in
+        # each pool for key motions that can still reach it.
+        for reach in ((beta > 0,) if beta is not None else ()) + (None,):
+            for cand in (ch.start * ch.has_out, ch.start, ch.freq * ch.has_out, ch.freq):
+                c = cand.copy()
+                if no_repeat:
+                    c[cur] = 0
+                if reach is not None:
+                    c = c * reach
+                if c.sum() > 0:
+                    return _sample(rng, c)
         return -1, None
 
-    def nearest_to(cur: int) -> int:
+    def nearest_to(cur: int, beta: np.ndarray | None) -> int:
         ok = ch.allowed.copy()
         ok[cur] = False
         pref = ok & ch.has_out
         pool = pref if pref.any() else ok
+        pool = planned(pool.astype(float), beta) > 0
         if not pool.any():
             return -1
         d = np.linalg.norm(vectors - vectors[cur], axis=1)
@@ -886,29 +910,27 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
             cur = v
             nodes.append(pins[t]); log.append(step)
             continue
+        beta = beta_at(t)
         if cur is None:
             if start_node is not None:
                 cur = idx[start_node]
                 step = Step(t, start_node, "start", 1.0, "given")
-            elif start == "uniform":
-                i, p = _sample(rng, ch.allowed.astype(float))
-                cur, step = i, Step(t, ch.nodes[i], "start", p, "uniform")
             else:
-                i, p = _sample(rng, ch.start)
-                cur, step = i, Step(t, ch.nodes[i], "start", p, "start distribution")
+                # With a pin ahead, start where the pin can be reached, if anywhere.
+                uniform = start == "uniform"
+                i, p = _sample(rng, planned(ch.allowed.astype(float) if uniform else ch.start,
+                                            beta))
+                cur, step = i, Step(t, ch.nodes[i], "start", p,
+                                    "uniform" if uniform else "start distribution")
             nodes.append(ch.nodes[cur]); log.append(step)
             continue
         cols, p = ch.row(cur)
-        nxt = next((b for b in pin_beats if b > t), None)
-        if nxt is not None and cols.size:
-            if nxt not in betas:
-                prev = max([b for b in pin_beats if b < nxt], default=-1)
-                betas[nxt] = ch.backward(idx[pins[nxt]], nxt - max(prev, 0))
-            beta = betas[nxt][len(betas[nxt]) - 1 - (nxt - t)]
+        if beta is not None and cols.size:
             w = p * beta[cols]
             if w.sum() > 0:
                 j, q = _sample(rng, w)
                 cur = int(cols[j])
+                nxt = next(b for b in pin_beats if b > t)
                 nodes.append(ch.nodes[cur])
                 log.append(Step(t, ch.nodes[cur], "planned", q, f"towards pin at beat {nxt}"))
                 continue
@@ -923,14 +945,14 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
             note = f"dead end at {here}"
             if dead_end == "nearest":
                 if vectors is not None:
-                    j = nearest_to(cur)
+                    j = nearest_to(cur, beta)
                     how = "nearest"
                 else:
                     note += " (no code vectors: restart)"
             q = None
             if j < 0:
                 how = "restart"
-                j, q = restart_from(cur)
+                j, q = restart_from(cur, beta)
             if j < 0:
                 j, how, note = cur, "stay", f"dead end at {here} and no other key motion"
             cur = int(j)

@@ -737,3 +737,23 @@ def test_editor_strip_uses_decode(small):
         WalkEditor(build_graph([]))
     with pytest.raises(GraphError, match="unknown genre"):
         WalkEditor(small, genre="tango")
+
+
+def test_start_and_restart_plan_for_pins():
+    # Two separate loops A <-> B and C <-> D; S is a sink after A in a third dance.
+    g = build_graph([clip("x", "pop", [A, B, A, B]), clip("y", "pop", [C, D, C, D]),
+                     clip("z", "pop", [B, A, S])])
+    dead_ends = 0
+    for seed in range(20):
+        # D at beat 5 is only reachable from a start at C: the walk starts there.
+        w = walk(g, 6, seed=seed, pinned={5: D})
+        assert w.nodes[0] == C and w.jumps == 0, w.log
+        # From A (which cannot reach D), S may follow; after that dead end the restart picks
+        # the one key motion that reaches D at beat 6 in 4 steps (D -> C -> D -> C -> D),
+        # although D is not a start, rather than any start.
+        w = walk(g, 7, seed=seed, start=A, pinned={6: D}, dead_end="restart")
+        if w.nodes[1] == S:
+            dead_ends += 1
+            assert w.log[2].how == "restart" and w.nodes[2] == D
+            assert w.log[6].how == "pinned" and w.jumps == 1
+    assert dead_ends > 0
