@@ -103,6 +103,13 @@ def _style_for(bundle: Any, genre: str | None, nodes: Sequence[tuple[int, int]])
     return bundle.style.style_for_genre(g), g
 
 
+def _finish(joints: np.ndarray, rigid: bool) -> np.ndarray:
+    """Stage 4 of :func:`pipeline.generate` after decoding: rigid SMPL-24 bones (optional),
+    then feet on the floor, so every row of a table gets the same post-processing."""
+    from .pipeline import feet_on_floor, rigid_bones
+    return feet_on_floor(rigid_bones(joints) if rigid else joints)
+
+
 def _dance(joints: np.ndarray, m: Any, frames: np.ndarray, genre: str | None, seed: int,
            baseline: str, top: np.ndarray | None = None, bottom: np.ndarray | None = None,
            **meta: Any) -> Dance:
@@ -164,13 +171,15 @@ def interpolate_poses(key_frames: Sequence[int], poses: np.ndarray, n_frames: in
 
 def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None, seed: int = 0,
                        temperature: float = 1.0, no_repeat: bool = True,
-                       max_duration: float | None = None) -> Dance:
+                       max_duration: float | None = None, rigid: bool = True) -> Dance:
     """Baseline (a): graph walk on the music's beats, linear interpolation, no network.
 
     The walk is :func:`rdkit_dance.graph.walk` with the same arguments :func:`generate` uses;
     each key motion becomes a pose (:func:`key_pose`), the poses sit on the key frames, the
     joints are linearly interpolated (:func:`interpolate_poses`); the root holds at the origin
-    horizontally and :func:`~rdkit_dance.pipeline.feet_on_floor` puts the feet on the floor.
+    horizontally. As in :func:`generate`, :func:`~rdkit_dance.pipeline.rigid_bones` restores
+    the bone lengths (so linear in-betweens do not shrink the limbs; ``rigid=False`` keeps the
+    raw interpolation) and :func:`~rdkit_dance.pipeline.feet_on_floor` puts the feet down.
 
     Parameters
     ----------
@@ -179,7 +188,7 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
         Only its tokenizer and graph are used.
     genre : str, optional
         Restrict the walk to this genre's key motions.
-    seed, temperature, no_repeat
+    seed, temperature, no_repeat, rigid
         As in :func:`rdkit_dance.pipeline.generate`.
 
     Returns
@@ -188,7 +197,6 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
         60 fps, with ``beat_frames``, ``key_frames``; the key motions are in ``meta``.
     """
     from .graph import tokenizer_code_vectors, walk
-    from .pipeline import feet_on_floor
     bundle = _as_bundle(bundle)
     m = _music(music, max_duration)
     n_frames, frames = _beats_and_frames(m)
@@ -202,7 +210,7 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
     poses = np.stack([cache[n] for n in path.nodes])
     rel = interpolate_poses(frames, poses, n_frames)
     rel[:, :, [0, 2]] -= rel[:, :1, [0, 2]]    # root at x = z = 0 (it is, up to rounding)
-    joints = feet_on_floor(rel)
+    joints = _finish(rel, rigid)
     return _dance(joints, m, frames, genre, seed, "graph_linear",
                   key_motions=[list(n) for n in path.nodes])
 
@@ -211,7 +219,7 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
 
 def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, seed: int = 0,
                       interp_temperature: float = 0.0, no_repeat: bool = True,
-                      max_duration: float | None = None) -> Dance:
+                      max_duration: float | None = None, rigid: bool = True) -> Dance:
     """Baseline (b): key motions drawn uniformly from the graph's nodes (no transitions),
     then the trained interpolators and decoder exactly as :func:`generate` uses them.
 
@@ -227,13 +235,15 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
         0 = greedy interpolation (the paper's eq. 4), as in :func:`generate`.
     no_repeat : bool
         No key motion on two consecutive beats (as the walk's default).
+    rigid : bool
+        Rigid SMPL-24 bones after decoding, as :func:`generate`.
 
     Returns
     -------
     Dance
     """
     from .interpolator import interpolate_dance
-    from .pipeline import decode_codes, feet_on_floor
+    from .pipeline import decode_codes
     bundle = _as_bundle(bundle)
     m = _music(music, max_duration)
     n_frames, frames = _beats_and_frames(m)
@@ -252,7 +262,7 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
     top, bottom = interpolate_dance(bundle.top_model, bundle.bottom_model, frames, keys,
                                     n_frames, style=style, temperature=interp_temperature,
                                     seed=seed if interp_temperature > 0 else None)
-    joints = feet_on_floor(decode_codes(bundle.tokenizer, top, bottom, n_frames))
+    joints = _finish(decode_codes(bundle.tokenizer, top, bottom, n_frames), rigid)
     return _dance(joints, m, frames, genre or style_genre, seed, "random_keys", top, bottom,
                   key_motions=[list(k) for k in keys])
 
@@ -726,7 +736,7 @@ def sample_ar_codes(model: Any, music_features: np.ndarray, genre: str | None = 
 
 def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, seed: int = 0,
              temperature: float = 1.0, top_k: int | None = None,
-             max_duration: float | None = None) -> Dance:
+             max_duration: float | None = None, rigid: bool = True) -> Dance:
     """Baseline (c): the AR transformer's codes for a whole song, decoded.
 
     Parameters
@@ -738,6 +748,8 @@ def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, s
         The tokenizer the model was trained on.
     genre, seed, temperature, top_k
         See :func:`sample_ar_codes`.
+    rigid : bool
+        Rigid SMPL-24 bones after decoding, as :func:`generate`.
 
     Returns
     -------
@@ -745,7 +757,7 @@ def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, s
         ``beat_frames`` are the music's; there are no key frames (nothing is placed on beats:
         whatever alignment there is, the model learnt from the music features).
     """
-    from .pipeline import decode_codes, feet_on_floor
+    from .pipeline import decode_codes
     from .vqvae import Tokenizer
     if isinstance(model, (str, Path)):
         model = load_ar(model)
@@ -762,6 +774,6 @@ def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, s
     n_steps = -(-n_frames // BOTTOM_RATE)
     top, bottom = sample_ar_codes(model, music_step_features(m, n_steps), genre=genre, seed=seed,
                                   temperature=temperature, top_k=top_k)
-    joints = feet_on_floor(decode_codes(tokenizer, top, bottom, n_frames))
+    joints = _finish(decode_codes(tokenizer, top, bottom, n_frames), rigid)
     return _dance(joints, m, None, genre, seed, "autoregressive", top, bottom,
                   temperature=float(temperature), top_k=top_k)

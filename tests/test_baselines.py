@@ -51,7 +51,13 @@ def bundle():
     return Bundle(tokenizer=tok, graph=graph, style=None, top_model=top, bottom_model=bottom)
 
 
-def _valid(d: Dance, music) -> None:
+def _bone_lengths(joints: np.ndarray) -> np.ndarray:
+    from rdkit_dance.skeleton import PARENTS
+    kids = [k for k, p in enumerate(PARENTS) if p >= 0]
+    return np.linalg.norm(joints[:, kids] - joints[:, [PARENTS[k] for k in kids]], axis=-1)
+
+
+def _valid(d: Dance, music, rigid: bool = True) -> None:
     assert isinstance(d, Dance)
     assert d.fps == 60
     assert d.joints.shape == (int(round(music.duration * 60)), 24, 3)
@@ -59,6 +65,11 @@ def _valid(d: Dance, music) -> None:
     assert np.isfinite(d.joints).all()
     assert d.joints[..., 1].min() >= -1e-5            # feet on or above the floor
     np.testing.assert_array_equal(d.beat_frames, music.beat_frames)
+    if rigid:                                          # same post-processing as generate()
+        from rdkit_dance.skeleton import OFFSETS, PARENTS
+        rest = np.linalg.norm(OFFSETS[[k for k, p in enumerate(PARENTS) if p >= 0]], axis=-1)
+        np.testing.assert_allclose(_bone_lengths(d.joints), np.broadcast_to(rest, (d.n_frames, 23)),
+                                   atol=1e-4)
 
 
 # -- (a) graph + linear -------------------------------------------------------------------------
@@ -104,9 +115,12 @@ def test_graph_linear_dance_valid_deterministic_and_on_key_poses(bundle, music):
     house = set(bundle.graph.nodes_in("house"))
     assert len(a.meta["key_motions"]) == len(a.key_frames)
     assert all(tuple(k) in house for k in a.meta["key_motions"])
-    # On each key frame the body (root-relative) is the decoded key pose.
-    rel = a.joints - a.joints[:, :1]
-    for f, k in zip(a.key_frames, a.meta["key_motions"]):
+    # Without the rigid skeleton, on each key frame the body is exactly the decoded key pose
+    # and in between every coordinate is linear (bones shrink: the point of the baseline).
+    raw = bl.graph_linear_dance(music, bundle, genre="house", seed=1, rigid=False)
+    _valid(raw, music, rigid=False)
+    rel = raw.joints - raw.joints[:, :1]
+    for f, k in zip(raw.key_frames, raw.meta["key_motions"]):
         pose = bl.key_pose(bundle.tokenizer, tuple(k))
         np.testing.assert_allclose(rel[f], pose - pose[:1], atol=1e-5)
     # Root held at the origin horizontally.
