@@ -31,7 +31,8 @@ __all__ = ["Stage", "TrainResult", "fit", "train_tokenizer", "distributed_contex
            "register_cli", "TrainInterrupted"]
 
 #: Modules whose ``register_train_cli(train_subparsers)`` add ``train <model>`` commands.
-_TRAINABLE = ["rdkit_dance.vqvae", "rdkit_dance.style", "rdkit_dance.interpolator"]
+_TRAINABLE = ["rdkit_dance.vqvae", "rdkit_dance.style", "rdkit_dance.interpolator",
+              "rdkit_dance.pipeline"]
 
 STATE_FILE = "train_state.pt"
 
@@ -72,7 +73,7 @@ class Stage:
     setup: Callable[[], None] | None = None
     grad_clip: float | None = 1.0
     weight_decay: float = 0.0
-    schedule: str = "cosine"
+    schedule: str = "constant"
     warmup: int = 0
 
     def lr_at(self, step: int) -> float:
@@ -452,6 +453,7 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
         n = cfg.steps_top if name == "top" else cfg.steps_bottom
         stages.append(Stage(name=name, steps=n, module=_stage_module(model, name),
                             batch=data.batcher(i), lr=cfg.lr, grad_clip=cfg.grad_clip, warmup=n // 20,
+                            schedule="cosine",
                             setup=lambda name=name: model.set_stage(name)))
     result = fit(model, stages, out_dir, kind="tokenizer", config=cfg, seed=seed,
                  resume=resume, checkpoint_every=checkpoint_every, progress=progress,

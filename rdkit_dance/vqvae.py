@@ -81,6 +81,7 @@ class TokenizerConfig:
     beta: float = 0.9             # weight of the acceleration (second difference) term
     omega: float = 0.15           # commitment weight
     vel_weight: float = 1.0       # weight of the velocity-decoder loss L_rec(V, V_D)
+    rec_loss: str = "l1"          # |.| of eq. 3: 'l1', 'smooth_l1' (Huber, as Bailando) or 'l2'
     # codebook options beyond the paper
     ema: bool = True
     ema_decay: float = 0.99
@@ -100,6 +101,8 @@ class TokenizerConfig:
         if self.window % TOP_RATE or self.window < TOP_RATE:
             raise ValueError(f"window must be a positive multiple of {TOP_RATE} frames, "
                              f"got {self.window}")
+        if self.rec_loss not in ("l1", "smooth_l1", "l2"):
+            raise ValueError(f"rec_loss must be 'l1', 'smooth_l1' or 'l2', got {self.rec_loss!r}")
         for f in ("channels", "k_top", "k_bottom", "batch_size", "num_joints"):
             if getattr(self, f) < 1:
                 raise ValueError(f"{f} must be positive, got {getattr(self, f)}")
@@ -369,14 +372,18 @@ def _diff(x: torch.Tensor, n: int) -> torch.Tensor:
     return x
 
 
+_LOSSES = {"l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss, "l2": F.mse_loss}
+
+
 def reconstruction_loss(target: torch.Tensor, pred: torch.Tensor, alpha: float,
-                        beta: float) -> torch.Tensor:
-    """L_rec of eq. 3 on (B, T, D) sequences: L1 of positions, first and second differences."""
-    loss = F.l1_loss(pred, target)
+                        beta: float, kind: str = "l1") -> torch.Tensor:
+    """L_rec of eq. 3 on (B, T, D) sequences: positions, first and second differences."""
+    f = _LOSSES[kind]
+    loss = f(pred, target)
     if alpha:
-        loss = loss + alpha * F.l1_loss(_diff(pred, 1), _diff(target, 1))
+        loss = loss + alpha * f(_diff(pred, 1), _diff(target, 1))
     if beta:
-        loss = loss + beta * F.l1_loss(_diff(pred, 2), _diff(target, 2))
+        loss = loss + beta * f(_diff(pred, 2), _diff(target, 2))
     return loss
 
 
@@ -409,7 +416,6 @@ class MotionVQVAE(nn.Module):
             self.enc_top = _encoder(c, c, 2, cfg.depth)                     # E2
             self.pre_top = nn.Conv1d(c, cd, 1)
             self.vq_top = Quantizer(cfg.k_top, cd, **vq)
-            self.dec_top = _decoder(cd, c, d + 3, 4, cfg.depth)  # stage-1 decoder, top alone
         # Bottom pre-quantisation conv: E1 is frozen in stage 2, so the bottom codebook gets
         # a small trainable layer that chooses what of e_bottom to quantise.
         self.pre_bottom = nn.Sequential(nn.Conv1d(c, c, 3, padding=1), *_res_stack(c, 1),
@@ -418,6 +424,14 @@ class MotionVQVAE(nn.Module):
         c_q = 2 * cd if cfg.levels == 2 else cd
         self.dec_motion = _decoder(c_q, c, d, 2, cfg.depth)                 # D
         self.dec_vel = _decoder(c_q, c, 3, 2, cfg.depth)                    # D_v
+        if cfg.levels == 2:
+            # The stage-1 "decoder from top alone" is D itself with the bottom half of e_q
+            # zero. Its weights on the bottom half start at zero, so stage 2 starts exactly
+            # where stage 1 ended and learns only what the bottom codes add (a fresh decoder
+            # in stage 2 spent most of its steps relearning the top's reconstruction).
+            with torch.no_grad():
+                for dec in (self.dec_motion, self.dec_vel):
+                    dec[0].weight[:, cd:].zero_()
 
     # -- normalisation -----------------------------------------------------------------------
     @torch.no_grad()
@@ -455,11 +469,14 @@ class MotionVQVAE(nn.Module):
         q, idx, loss = self.vq_bottom(self.pre_bottom(e_b).transpose(1, 2))
         return q.transpose(1, 2), idx, loss
 
-    def _decode_q(self, q_t: torch.Tensor | None, q_b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Quantised features -> normalised motion (B, T, 3J) and velocity (B, T, 3)."""
+    def _decode_q(self, q_t: torch.Tensor | None,
+                  q_b: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Quantised features (B, C', T/16) and (B, C', T/4) -> normalised motion (B, T, 3J)
+        and velocity (B, T, 3). ``q_b=None`` decodes from the top codes alone."""
         if q_t is not None:
             # Each top code covers exactly the 4 bottom slots under it: repeat, then concat.
-            q_b = torch.cat([q_t.repeat_interleave(TOP_RATE // BOTTOM_RATE, dim=2), q_b], 1)
+            up = q_t.repeat_interleave(TOP_RATE // BOTTOM_RATE, dim=2)
+            q_b = torch.cat([up, torch.zeros_like(up) if q_b is None else q_b], 1)
         return self.dec_motion(q_b).transpose(1, 2), self.dec_vel(q_b).transpose(1, 2)
 
     @torch.no_grad()
@@ -485,21 +502,22 @@ class MotionVQVAE(nn.Module):
 
     @torch.no_grad()
     def decode_top_only(self, top: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The stage-1 decoder: top codes (B, n) -> rel (B, 16n, 3J), velocity (B, 16n, 3)."""
-        out = self.dec_top(self.vq_top.lookup(top).transpose(1, 2)).transpose(1, 2)
-        d = 3 * self.config.num_joints
-        return self.denormalise(out[..., :d], out[..., d:])
+        """Decode from the top codes alone (the bottom half of e_q zero, as in stage 1):
+        top (B, n) -> rel (B, 16n, 3J) metres, velocity (B, 16n, 3) m/s."""
+        return self.denormalise(*self._decode_q(self.vq_top.lookup(top).transpose(1, 2), None))
 
     # -- training ----------------------------------------------------------------------------
     def set_stage(self, stage: str) -> None:
-        """Choose what trains: ``'top'`` (E1, E2, top codebook, top decoder) or ``'bottom'``
-        (bottom codebook and final decoders; with one level also E1)."""
+        """Choose what trains: ``'top'`` (E1, E2, top codebook, and the decoders fed the
+        top codes alone) or ``'bottom'`` (bottom codebook and the decoders; with one level
+        also E1)."""
         if stage not in ("top", "bottom"):
             raise ValueError(f"stage must be 'top' or 'bottom', got {stage!r}")
         two = self.config.levels == 2
         if stage == "top" and not two:
             raise ValueError("a single-level tokenizer has no top stage")
-        top_parts = [self.enc_bottom, self.enc_top, self.pre_top, self.vq_top, self.dec_top] if two else []
+        top_parts = [self.enc_bottom, self.enc_top, self.pre_top, self.vq_top,
+                     self.dec_motion, self.dec_vel] if two else []
         for p in self.parameters():
             p.requires_grad_(False)
         train = top_parts if stage == "top" else \
@@ -518,12 +536,10 @@ class MotionVQVAE(nn.Module):
         """
         cfg = self.config
         m, v = self.normalise(rel, vel)
-        d = 3 * cfg.num_joints
         if stage == "top":
             e_b, e_t = self._features(m)
             q_t, idx, vq_loss = self._quantise_top(e_t)
-            out = self.dec_top(q_t).transpose(1, 2)
-            m_hat, v_hat = out[..., :d], out[..., d:]
+            m_hat, v_hat = self._decode_q(q_t, None)
             k = cfg.k_top
         else:
             if cfg.levels == 2:
@@ -536,8 +552,8 @@ class MotionVQVAE(nn.Module):
             q_b, idx, vq_loss = self._quantise_bottom(e_b)
             m_hat, v_hat = self._decode_q(q_t, q_b)
             k = cfg.k_bottom
-        rec = reconstruction_loss(m, m_hat, cfg.alpha, cfg.beta)
-        rec_v = reconstruction_loss(v, v_hat, cfg.alpha, cfg.beta)
+        rec = reconstruction_loss(m, m_hat, cfg.alpha, cfg.beta, cfg.rec_loss)
+        rec_v = reconstruction_loss(v, v_hat, cfg.alpha, cfg.beta, cfg.rec_loss)
         loss = rec + cfg.vel_weight * rec_v + vq_loss
         with torch.no_grad():
             err = ((m_hat - m) * self.std).view(*m.shape[:2], -1, 3)[:, :, 1:]
