@@ -49,14 +49,20 @@ def default_bundle_path() -> Path:
     return Path(env) if env else _samples_dir() / "bundle"
 
 
-def sample_music_path() -> Path:
-    """A bundled music track (the first test-split clip of ``data/samples/corpus``)."""
+def sample_clip():
+    """A bundled clip with music (the first test-split clip of ``data/samples/corpus``):
+    music the bundled models never heard, with its ground-truth dance and genre."""
     from .datasets import load_corpus
     corpus = load_corpus(_samples_dir() / "corpus")
     clips = [c for c in corpus.test if c.music] or [c for c in corpus if c.music]
     if not clips:
         raise BundleError(f"{corpus.root}: no clip with music")
-    return clips[0].music
+    return clips[0]
+
+
+def sample_music_path() -> Path:
+    """The music file of :func:`sample_clip`."""
+    return sample_clip().music
 
 
 @dataclass
@@ -529,8 +535,9 @@ def _cmd_demo(args: Any) -> int:
     t0 = time.perf_counter()
     out = Path(args.out)
     _check_outputs(out / "x")
-    music = sample_music_path()
-    dance = generate(music, seed=args.seed, bundle=args.models)
+    clip = sample_clip()
+    music = clip.music
+    dance = generate(music, genre=clip.genre, seed=args.seed, bundle=args.models)
     out.mkdir(parents=True, exist_ok=True)
     files = export(dance, npz=out / "demo_dance.npz", bvh=out / "demo_dance.bvh",
                    video=out / "demo_dance.mp4", music=music, progress=not args.quiet)
