@@ -27,7 +27,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["Stage", "TrainResult", "fit", "train_tokenizer", "distributed_context",
+__all__ = ["Stage", "TrainResult", "fit", "train_tokenizer", "tokenizer_stages",
+           "evaluate_tokenizer", "distributed_context",
            "register_cli", "TrainInterrupted"]
 
 #: Modules whose ``register_train_cli(train_subparsers)`` add ``train <model>`` commands.
@@ -87,7 +88,7 @@ class Stage:
         if self.schedule != "cosine":
             raise ValueError(f"unknown schedule {self.schedule!r} (use 'constant' or 'cosine')")
         u = (step - self.warmup) / max(1, self.steps - self.warmup)
-        return self.lr * (0.1 + 0.9 * 0.5 * (1.0 + np.cos(np.pi * min(1.0, u))))
+        return float(self.lr * (0.1 + 0.9 * 0.5 * (1.0 + np.cos(np.pi * min(1.0, u)))))
 
 
 @dataclass
@@ -203,12 +204,16 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
         opt_state = state.get("optimizer")
         torch.set_rng_state(state["rng"])
         stage_idx, step_in_stage = int(extra["stage"]), int(extra["step"])
+        resumed_acc = (dict(extra.get("log_acc", {})), int(extra.get("log_n", 0)))
         result.history = list(extra.get("history", []))
         result.seconds = float(extra.get("seconds", 0.0))
         result.resumed_from = int(extra["global_step"])
     offsets = np.cumsum([0] + [s.steps for s in stages])
     total = int(offsets[-1])
     result.step = int(offsets[min(stage_idx, len(stages))] + step_in_stage)
+
+    log_acc: dict[str, float] = {}  # partial log window, kept so resumed logs are exact
+    log_n = 0
 
     def save(stage_i: int, step_i: int, opt: Any) -> None:
         if rank == 0:
@@ -220,7 +225,7 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
                             {"stage": stage_i, "step": step_i,
                              "global_step": int(offsets[stage_i] + step_i), "seed": seed,
                              "history": result.history, "seconds": result.seconds,
-                             "world_size": world})
+                             "world_size": world, "log_acc": dict(log_acc), "log_n": log_n})
         if world > 1:
             torch.distributed.barrier()
 
@@ -242,8 +247,9 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
                           broadcast_buffers=False)
             net.train()
             bar.set_description(f"{kind}:{stage.name}")
-            acc: dict[str, float] = {}
-            n_acc = 0
+            log_acc, log_n = {}, 0
+            if si == stage_idx and result.resumed_from is not None:
+                log_acc, log_n = resumed_acc
             t0 = time.perf_counter()
             for step in range(start, stage.steps):
                 batch = _slice(stage.batch(step), rank, world, device)
@@ -258,19 +264,19 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
                 vals = torch.stack([torch.as_tensor(v, dtype=torch.float32, device=device)
                                     for v in logs.values()])
                 for k, v in zip(logs, vals.tolist()):
-                    acc[k] = acc.get(k, 0.0) + v
-                n_acc += 1
+                    log_acc[k] = log_acc.get(k, 0.0) + v
+                log_n += 1
                 gstep = int(offsets[si] + step + 1)
-                if n_acc == log_every or step + 1 == stage.steps:
-                    mean = torch.tensor([acc[k] / n_acc for k in acc], device=device)
+                if log_n == log_every or step + 1 == stage.steps:
+                    mean = torch.tensor([log_acc[k] / log_n for k in log_acc], device=device)
                     if world > 1:
                         torch.distributed.all_reduce(mean)
                         mean /= world
                     entry = {"step": gstep, "stage": stage.name}
-                    entry.update({k: round(float(v), 6) for k, v in zip(acc, mean.tolist())})
+                    entry.update({k: round(float(v), 6) for k, v in zip(log_acc, mean.tolist())})
                     result.history.append(entry)
-                    bar.set_postfix({k: f"{entry[k]:.4g}" for k in list(acc)[:3]})
-                    acc, n_acc = {}, 0
+                    bar.set_postfix({k: f"{entry[k]:.4g}" for k in list(log_acc)[:3]})
+                    log_acc, log_n = {}, 0
                 bar.update(1)
                 result.step = gstep
                 now = time.perf_counter()
@@ -354,6 +360,43 @@ def _stage_module(model: Any, stage: str) -> Any:
     return StageLoss()
 
 
+def tokenizer_stages(config: Any, clips: Sequence[Any], seed: int = 0) -> tuple[Any, list[Stage]]:
+    """A fresh tokenizer model (statistics from ``clips``) and its training stages.
+
+    Parameters
+    ----------
+    config : TokenizerConfig
+    clips : sequence of Clip
+        Training clips (any shorter than ``config.window`` are skipped).
+    seed : int
+        Seeds the weights and the batches.
+
+    Returns
+    -------
+    model : MotionVQVAE
+    stages : list of Stage
+        ``top`` then ``bottom`` (only ``bottom`` for a single-level tokenizer); pass both to
+        :func:`fit`.
+    """
+    import torch
+
+    from .vqvae import MotionVQVAE
+    cfg = config
+    data = _MotionData(clips, cfg.window, cfg.batch_size, seed, cfg.fps)
+    torch.manual_seed(seed)
+    model = MotionVQVAE(cfg)
+    model.set_statistics(*data.frames())
+    stages = []
+    names = ["top", "bottom"] if cfg.levels == 2 else ["bottom"]
+    for i, name in enumerate(names):
+        n = cfg.steps_top if name == "top" else cfg.steps_bottom
+        stages.append(Stage(name=name, steps=n, module=_stage_module(model, name),
+                            batch=data.batcher(i), lr=cfg.lr, grad_clip=cfg.grad_clip,
+                            warmup=n // 20, schedule="cosine",
+                            setup=lambda name=name: model.set_stage(name)))
+    return model, stages
+
+
 def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
     """Reconstruction errors of a tokenizer on some corpus clips.
 
@@ -420,10 +463,8 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
         codes used on the training clips, perplexity), ``test_top_usage`` /
         ``test_bottom_usage``, ``train_seconds``, ``history`` (loss curves), ``config``.
     """
-    import torch
-
     from .datasets import load_corpus
-    from .vqvae import MotionVQVAE, Tokenizer, TokenizerConfig
+    from .vqvae import Tokenizer, TokenizerConfig
 
     cfg = TokenizerConfig.preset(preset, **overrides)
     if steps is not None:
@@ -443,30 +484,20 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     out_dir = Path(out_dir)
     rank, world, _ = distributed_context()
 
-    data = _MotionData(train_clips, cfg.window, cfg.batch_size, seed, cfg.fps)
-    torch.manual_seed(seed)
-    model = MotionVQVAE(cfg)
-    model.set_statistics(*data.frames())
-    stages = []
-    names = ["top", "bottom"] if cfg.levels == 2 else ["bottom"]
-    for i, name in enumerate(names):
-        n = cfg.steps_top if name == "top" else cfg.steps_bottom
-        stages.append(Stage(name=name, steps=n, module=_stage_module(model, name),
-                            batch=data.batcher(i), lr=cfg.lr, grad_clip=cfg.grad_clip, warmup=n // 20,
-                            schedule="cosine",
-                            setup=lambda name=name: model.set_stage(name)))
+    model, stages = tokenizer_stages(cfg, train_clips, seed)
     result = fit(model, stages, out_dir, kind="tokenizer", config=cfg, seed=seed,
                  resume=resume, checkpoint_every=checkpoint_every, progress=progress,
                  callback=callback)
-    model.cpu()
     tok = Tokenizer(model)
-    train_dances = [c.load_dance(fps=cfg.fps) for c in train_clips]
-    train_joints = [d.joints for d in train_dances if d.n_frames >= 16]
-    tok.set_bottom_context(train_joints)
     metrics: dict[str, Any] = {"preset": preset, "levels": cfg.levels, "seed": seed,
                                "steps": result.step, "eval_split": eval_split,
                                "n_train_clips": len(train_clips), "n_eval_clips": len(eval_clips),
-                               "world_size": world}
+                               "world_size": world, "train_seconds": round(result.seconds, 2)}
+    if rank != 0:  # rank 0 evaluates and writes; the others are done
+        return metrics
+    train_dances = [c.load_dance(fps=cfg.fps) for c in train_clips]
+    train_joints = [d.joints for d in train_dances if d.n_frames >= 16]
+    tok.set_bottom_context(train_joints)
     metrics.update(evaluate_tokenizer(tok, eval_clips))
     usage = tok.code_usage(train_joints)
     test_usage = tok.code_usage([c.load_dance(fps=cfg.fps).joints for c in eval_clips])
@@ -474,14 +505,12 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
         if level in usage:
             metrics[f"{level}_usage"] = usage[level]
             metrics[f"test_{level}_usage"] = test_usage[level]
-    metrics["train_seconds"] = round(result.seconds, 2)
     metrics["history"] = result.history
     metrics["config"] = dataclasses.asdict(cfg)
-    if rank == 0:
-        tok.save(out_dir)
-        tmp = out_dir / "metrics.json.tmp"
-        tmp.write_text(json.dumps(metrics, indent=1))
-        tmp.replace(out_dir / "metrics.json")
+    tok.save(out_dir)
+    tmp = out_dir / "metrics.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=1))
+    tmp.replace(out_dir / "metrics.json")
     return metrics
 
 

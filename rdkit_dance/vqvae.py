@@ -765,8 +765,9 @@ class Tokenizer:
         """The velocity decoder's root velocity (4m, 3), m/s, for one code sequence."""
         top, bottom = self._check_codes(top_codes, bottom_codes)
         n = len(top)
-        _, vel = self.model.decode(torch.as_tensor(top[None]),
-                                   torch.as_tensor(_pad_to(bottom, 4 * n)[None]))
+        dev = self._device()
+        _, vel = self.model.decode(torch.as_tensor(top[None], device=dev),
+                                   torch.as_tensor(_pad_to(bottom, 4 * n)[None], device=dev))
         return vel[0, :4 * len(bottom)].cpu().numpy()
 
     def decode_code(self, level: str, code: int, context: int | None = None) -> np.ndarray:
@@ -796,15 +797,16 @@ class Tokenizer:
             raise ValueError("a single-level tokenizer has no top codes to draw")
         if not 0 <= int(code) < k:
             raise ValueError(f"{level} code must be in 0..{k - 1}, got {code}")
-        n = 4  # top codes decoded: 64 frames, keep the middle code's frames
+        n, dev = 4, self._device()  # 4 top codes decoded: 64 frames; keep the middle code's
         if level == "top":
-            rel, _ = self.model.decode_top_only(torch.full((1, n), int(code)))
+            rel, _ = self.model.decode_top_only(torch.full((1, n), int(code), device=dev))
             mid = rel[0, 24:40]
         else:
             ctx = int(self.model.bottom_context[int(code)]) if context is None else int(context)
             if self.levels == 1:
                 ctx = 0
-            rel, _ = self.model.decode(torch.full((1, n), ctx), torch.full((1, 4 * n), int(code)))
+            rel, _ = self.model.decode(torch.full((1, n), ctx, device=dev),
+                                       torch.full((1, 4 * n), int(code), device=dev))
             mid = rel[0, 30:34]
         return mid.cpu().numpy().reshape(len(mid), self.config.num_joints, 3)
 

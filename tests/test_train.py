@@ -1,0 +1,223 @@
+"""The shared training loop and ``train_tokenizer``: outputs, resume, seeds, DDP, CLI."""
+from __future__ import annotations
+
+import json
+import os
+import socket
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from rdkit_dance import cli  # noqa: E402
+from rdkit_dance.checkpoint import CheckpointError  # noqa: E402
+from rdkit_dance.datasets import Clip, load_corpus, write_corpus  # noqa: E402
+from rdkit_dance.motion import Dance  # noqa: E402
+from rdkit_dance.skeleton import forward_kinematics  # noqa: E402
+from rdkit_dance.train import (Stage, _MotionData, fit, tokenizer_stages,  # noqa: E402
+                               train_tokenizer)
+from rdkit_dance.vqvae import Tokenizer, TokenizerConfig  # noqa: E402
+
+torch.set_num_threads(1)
+
+SMALL = dict(channels=16, k_top=8, k_bottom=16, window=32, batch_size=4)
+
+
+def motion(n_frames: int, seed: int) -> np.ndarray:
+    """Smoothly varying random poses through forward kinematics, (T, 24, 3)."""
+    rng = np.random.default_rng(seed)
+    n_keys = n_frames // 15 + 2
+    keys = rng.normal(0.0, 0.3, (n_keys, 24, 3))
+    t = np.linspace(0, n_keys - 1, n_frames)
+    i0 = np.minimum(t.astype(int), n_keys - 2)
+    w = (t - i0)[:, None, None]
+    poses = (1 - w) * keys[i0] + w * keys[i0 + 1]
+    trans = np.stack([np.linspace(0, 1, n_frames), np.zeros(n_frames), np.zeros(n_frames)], -1)
+    return forward_kinematics(poses, trans).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def corpus_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("corpus")
+    clips = []
+    for i in range(6):
+        name = f"clip{i}"
+        Dance(motion(96 + 16 * i, seed=i), genre="house" if i % 2 else "waltz").save(root / f"{name}.npz")
+        clips.append(Clip(name, root / f"{name}.npz", None, "house" if i % 2 else "waltz",
+                          "test" if i >= 4 else "train"))
+    write_corpus(root, clips)
+    return root
+
+
+def _weights(tok: Tokenizer) -> dict:
+    return {k: v.clone() for k, v in tok.model.state_dict().items()}
+
+
+def test_train_tokenizer_outputs(corpus_dir, tmp_path):
+    m = train_tokenizer(corpus_dir, tmp_path, steps=12, progress=False, **SMALL)
+    for f in ("tokenizer.pt", "metrics.json", "train_state.pt"):
+        assert (tmp_path / f).is_file()
+    assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".*tmp"))
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    assert on_disk["mpjpe_m"] == m["mpjpe_m"] and m["eval_split"] == "test"
+    assert 0 < m["mpjpe_m"] < 1.0 and m["root_velocity_error_mps"] >= 0
+    for level in ("top", "bottom"):
+        u = m[f"{level}_usage"]
+        assert 0 < u["used"] <= 1 and 1 <= u["perplexity"] and u["n"] > 0
+    assert m["steps"] == 12 and m["train_seconds"] > 0 and m["n_train_clips"] == 4
+    assert [h["stage"] for h in m["history"]][0] == "top" and m["history"][-1]["stage"] == "bottom"
+    assert len(m["per_joint_m"]) == 24 and m["per_joint_m"][0] == 0.0
+    tok = Tokenizer.load(tmp_path)
+    assert tok.config.channels == 16 and tok.encode(motion(40, 9))[0].shape == (3,)
+
+
+def test_same_seed_same_tokenizer_and_resume_continues_exactly(corpus_dir, tmp_path):
+    a = train_tokenizer(corpus_dir, tmp_path / "a", steps=12, seed=3, checkpoint_every=2,
+                        progress=False, **SMALL)
+    # Kill mid-run in stage 1: the callback raises after step 3; the last checkpoint is step 2.
+
+    def kill(step, logs):
+        if step == 3:
+            raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError, match="killed"):
+        train_tokenizer(corpus_dir, tmp_path / "b", steps=12, seed=3, checkpoint_every=2,
+                        progress=False, callback=kill, **SMALL)
+    assert not (tmp_path / "b" / "tokenizer.pt").exists()
+    steps_resumed = []
+    b = train_tokenizer(corpus_dir, tmp_path / "b", steps=12, seed=3, checkpoint_every=2,
+                        progress=False, callback=lambda s, _: steps_resumed.append(s), **SMALL)
+    assert steps_resumed[0] == 3 and steps_resumed[-1] == 12
+    wa, wb = _weights(Tokenizer.load(tmp_path / "a")), _weights(Tokenizer.load(tmp_path / "b"))
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+    assert a["mpjpe_m"] == b["mpjpe_m"]
+    assert [h["loss"] for h in a["history"]] == [h["loss"] for h in b["history"]]
+    # a finished run resumes to "done" without training again
+    again = train_tokenizer(corpus_dir, tmp_path / "a", steps=12, seed=3, progress=False, **SMALL)
+    assert again["mpjpe_m"] == a["mpjpe_m"]
+
+
+def test_resume_with_another_config_is_a_clear_error(corpus_dir, tmp_path):
+    train_tokenizer(corpus_dir, tmp_path, steps=2, progress=False, **SMALL)
+    with pytest.raises(CheckpointError, match="another tokenizer config.*channels"):
+        train_tokenizer(corpus_dir, tmp_path, steps=2, progress=False, **dict(SMALL, channels=8))
+    # resume=False starts over
+    m = train_tokenizer(corpus_dir, tmp_path, steps=2, progress=False, resume=False,
+                        **dict(SMALL, channels=8))
+    assert m["config"]["channels"] == 8
+
+
+def test_ablation_flags(corpus_dir, tmp_path):
+    m = train_tokenizer(corpus_dir, tmp_path, steps=3, progress=False, levels=1, alpha=0.0,
+                        beta=0.0, **SMALL)
+    assert m["levels"] == 1 and "top_usage" not in m and m["config"]["alpha"] == 0.0
+    assert {h["stage"] for h in m["history"]} == {"bottom"}
+
+
+def test_batches_are_a_function_of_the_step(corpus_dir):
+    clips = load_corpus(corpus_dir).train
+    data = _MotionData(clips, 32, 4, seed=1, fps=60)
+    b = data.batcher(0)
+    assert torch.equal(b(5)["rel"], b(5)["rel"]) and not torch.equal(b(5)["rel"], b(6)["rel"])
+    assert b(5)["rel"].shape == (4, 32, 72) and b(5)["vel"].shape == (4, 32, 3)
+    with pytest.raises(ValueError, match="no training clip has 1000 frames"):
+        _MotionData(clips, 1000, 4, seed=1, fps=60)
+
+
+def test_lr_schedule():
+    s = Stage("x", 100, None, lambda step: {}, lr=1.0, schedule="cosine", warmup=10)
+    assert s.lr_at(0) == pytest.approx(0.1) and s.lr_at(10) == pytest.approx(1.0)
+    assert s.lr_at(99) == pytest.approx(0.1, abs=1e-3) and s.lr_at(55) < 1.0
+    assert Stage("x", 10, None, lambda step: {}, lr=0.5).lr_at(9) == 0.5
+
+
+def test_fit_with_a_plain_model(tmp_path):
+    # The loop is model-agnostic: a linear regression learns its weights.
+    torch.manual_seed(0)
+    true_w = torch.tensor([[2.0], [-1.0]])
+
+    def batch(step):
+        g = torch.Generator().manual_seed(step)
+        x = torch.randn(16, 2, generator=g)
+        return {"x": x, "y": x @ true_w}
+
+    class Loss(torch.nn.Module):
+        def __init__(self, lin):
+            super().__init__()
+            self.lin = lin
+
+        def forward(self, b):
+            loss = (self.lin(b["x"]) - b["y"]).pow(2).mean()
+            return loss, {"loss": loss.detach()}
+
+    lin = torch.nn.Linear(2, 1)
+    r = fit(lin, [Stage("fit", 200, Loss(lin), batch, lr=0.05)], tmp_path, kind="toy",
+            config={"n": 1}, progress=False)
+    assert torch.allclose(lin.weight, true_w.T, atol=1e-2)
+    assert r.history[-1]["loss"] < 1e-3 < r.history[0]["loss"] and r.step == 200
+
+
+def test_cli_train_tokenizer(corpus_dir, tmp_path, capsys):
+    # The tiny preset at its real size, for a few steps (the corpus clips exceed its window).
+    rc = cli.main(["train", "tokenizer", "--data", str(corpus_dir), "--out", str(tmp_path),
+                   "--steps", "2", "--levels", "1", "--no-vel-acc", "--quiet"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert "mpjpe_m" in printed and "bottom_usage" in printed
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["config"]["levels"] == 1 and saved["config"]["beta"] == 0.0
+    rc = cli.main(["train", "tokenizer", "--data", str(tmp_path / "nowhere"), "--out",
+                   str(tmp_path / "o"), "--quiet"])
+    assert rc == 2 and "no corpus.json" in capsys.readouterr().err
+
+
+# -- DistributedDataParallel on CPU (gloo), 2 processes --------------------------------------
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ddp_worker(rank: int, world: int, port: int, corpus: str, out: str, steps: int) -> None:
+    import torch.distributed as dist
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank),
+                      WORLD_SIZE=str(world), LOCAL_RANK=str(rank))
+    torch.set_num_threads(1)
+    try:
+        cfg = TokenizerConfig.preset("tiny", **dict(SMALL, batch_size=8, steps_top=steps,
+                                                    steps_bottom=steps))
+        model, stages = tokenizer_stages(cfg, load_corpus(corpus).train, seed=0)
+        fit(model, stages, out, kind="tokenizer", config=cfg, seed=0, progress=False)
+        torch.save({k: v.clone() for k, v in model.state_dict().items()},
+                   os.path.join(out, f"rank{rank}.pt"))
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def test_ddp_two_processes_match_one(corpus_dir, tmp_path):
+    import torch.multiprocessing as mp
+    steps = 4
+    mp.spawn(_ddp_worker, args=(2, _free_port(), str(corpus_dir), str(tmp_path / "ddp"), steps),
+             nprocs=2, join=True)
+    r0 = torch.load(tmp_path / "ddp" / "rank0.pt", weights_only=True)
+    r1 = torch.load(tmp_path / "ddp" / "rank1.pt", weights_only=True)
+    # Every rank ends with the same model, EMA statistics and (restarted) codebooks.
+    for k in r0:
+        assert torch.equal(r0[k], r1[k]), k
+    # One process with the same global batch (8) gets the same result up to float summation
+    # order (all-reduced gradients and EMA sums): 1e-4 relative / absolute.
+    cfg = TokenizerConfig.preset("tiny", **dict(SMALL, batch_size=8, steps_top=steps,
+                                                steps_bottom=steps))
+    model, stages = tokenizer_stages(cfg, load_corpus(corpus_dir).train, seed=0)
+    fit(model, stages, tmp_path / "single", kind="tokenizer", config=cfg, seed=0, progress=False)
+    single = model.state_dict()
+    for k in r0:
+        if r0[k].dtype.is_floating_point:
+            torch.testing.assert_close(r0[k], single[k], rtol=1e-4, atol=1e-4, msg=k)
+        else:
+            assert torch.equal(r0[k], single[k]), k
+    assert "vq_bottom.ema_count" in r0 and "vq_top.ema_sum" in r0
