@@ -595,7 +595,7 @@ def run_tables(out_dir: str | Path, n_clips: int | None = None, seeds: Sequence[
 
     n_gen = len(tracks) * budget.per_track
     result = {
-        "format": RESULTS_FORMAT, "rdkit_dance": __version__,
+        "format": RESULTS_FORMAT, "rdkit_dance": __version__, "source": _source_version(),
         "command": _command(out_dir, budget, seeds, preset, rows, json_path),
         "preset": preset, "budget": dataclasses.asdict(budget), "seeds": seeds,
         "train_seed": train_seed, "corpus_seed": corpus_seed,
@@ -623,6 +623,23 @@ def run_tables(out_dir: str | Path, n_clips: int | None = None, seeds: Sequence[
         tmp.write_text(text)
         tmp.replace(jp)
     return json.loads(text)
+
+
+def _source_version() -> dict:
+    """The git commit of the package that made the numbers (None outside a checkout), and
+    whether its ``rdkit_dance/`` had uncommitted changes."""
+    import subprocess
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                              text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "rdkit_dance"], cwd=root,
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    if head.returncode != 0:
+        return {"commit": None, "dirty": None}
+    return {"commit": head.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
 
 
 def _jsonable(x: Any) -> Any:
