@@ -389,7 +389,8 @@ def tokenizer_stages(config: Any, clips: Sequence[Any], seed: int = 0) -> tuple[
     stages = []
     names = ["top", "bottom"] if cfg.levels == 2 else ["bottom"]
     for i, name in enumerate(names):
-        n = cfg.steps_top if name == "top" else cfg.steps_bottom
+        n = {"top": cfg.steps_top, "bottom": cfg.steps_bottom}[name] if cfg.levels == 2 \
+            else cfg.steps
         stages.append(Stage(name=name, steps=n, module=_stage_module(model, name),
                             batch=data.batcher(i), lr=cfg.lr, grad_clip=cfg.grad_clip,
                             warmup=n // 20, schedule="cosine",
@@ -405,7 +406,10 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
     dict
         ``mpjpe_m``: mean per-joint position error of the root-relative joints (the 23
         non-root joints), metres; ``root_velocity_error_mps``: mean Euclidean error of the
-        velocity decoder's root velocity, m/s; ``per_joint_m`` (24,) the MPJPE per joint.
+        velocity decoder's root velocity, m/s; ``joint_velocity_error_mps`` and
+        ``joint_acceleration_error_mps2``: the same for the first and second time
+        differences of the root-relative joints (what eq. 3's α and β terms train; m/s,
+        m/s²); ``per_joint_m`` (24,) the MPJPE per joint.
     """
     from .motion import to_root_relative
     dances = [c.load_dance(fps=tokenizer.fps) for c in clips]
@@ -415,16 +419,22 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
     codes = tokenizer.encode_many([d.joints for d in dances], names=[d.name for d in dances])
     recs = tokenizer.decode_many(codes, starts=[d.joints[0, 0] for d in dances],
                                  n_frames=[d.n_frames for d in dances])
-    err_j, err_v = [], []
+    err_j, err_v, err_d1, err_d2 = [], [], [], []
+    fps = tokenizer.fps
     for d, (t, b), rec in zip(dances, codes, recs):
         rel, vel, _ = to_root_relative(d.joints, d.fps)
         rel_hat = rec - rec[:, :1]
         err_j.append(np.linalg.norm(rel_hat - rel, axis=-1))
+        d1 = np.diff(rel_hat - rel, axis=0) * fps
+        err_d1.append(np.linalg.norm(d1, axis=-1)[:, 1:].ravel())
+        err_d2.append(np.linalg.norm(np.diff(d1, axis=0) * fps, axis=-1)[:, 1:].ravel())
         v_hat = tokenizer.root_velocity(t, b)[:d.n_frames]
         err_v.append(np.linalg.norm(v_hat - vel, axis=-1))
     ej = np.concatenate(err_j)
     return {"mpjpe_m": float(ej[:, 1:].mean()), "per_joint_m": ej.mean(0).round(5).tolist(),
-            "root_velocity_error_mps": float(np.concatenate(err_v).mean())}
+            "root_velocity_error_mps": float(np.concatenate(err_v).mean()),
+            "joint_velocity_error_mps": float(np.concatenate(err_d1).mean()),
+            "joint_acceleration_error_mps2": float(np.concatenate(err_d2).mean())}
 
 
 def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
@@ -448,7 +458,8 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     seed : int
         Same seed, same tokenizer (bitwise on CPU with the same thread count).
     steps : int, optional
-        Total steps over both stages, split in the preset's ratio.
+        Total steps over both stages, split in the preset's ratio (a single-level model
+        trains all of them in its one stage).
     resume : bool
         Continue from ``out_dir/train_state.pt`` if there is one.
     **overrides
@@ -470,11 +481,10 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     if steps is not None:
         if steps < cfg.levels:
             raise ValueError(f"steps must be at least {cfg.levels}, got {steps}")
+        top = round(steps * cfg.steps_top / cfg.steps)
         if cfg.levels == 2:
-            top = max(1, round(steps * cfg.steps_top / cfg.steps))
-            cfg = dataclasses.replace(cfg, steps_top=top, steps_bottom=max(1, steps - top))
-        else:
-            cfg = dataclasses.replace(cfg, steps_bottom=steps)
+            top = min(max(1, top), steps - 1)
+        cfg = dataclasses.replace(cfg, steps_top=top, steps_bottom=steps - top)
     corpus = load_corpus(data_dir)
     train_clips = corpus.train
     if not train_clips:

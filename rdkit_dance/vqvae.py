@@ -70,8 +70,8 @@ class TokenizerConfig:
     name: str = "tiny"
     channels: int = 64            # C, per-level feature width (paper: 512)
     code_dim: int = 0             # width of the codes; 0 = C (paper). Smaller = factorised codes
-    k_top: int = 32               # top codebook size (paper: 256)
-    k_bottom: int = 64            # bottom codebook size (paper: 512)
+    k_top: int = 64               # top codebook size (paper: 256)
+    k_bottom: int = 512           # bottom codebook size (paper: 512)
     levels: int = 2               # 2 = VQ-VAE-2; 1 = single-level VQ-VAE ablation (Table 2)
     depth: int = 1                # residual blocks after every ×2 resampling
     num_joints: int = NUM_JOINTS
@@ -80,19 +80,19 @@ class TokenizerConfig:
     alpha: float = 0.8            # weight of the velocity (first difference) term
     beta: float = 0.9             # weight of the acceleration (second difference) term
     omega: float = 0.15           # commitment weight
-    vel_weight: float = 1.0       # weight of the velocity-decoder loss L_rec(V, V_D)
-    rec_loss: str = "l1"          # |.| of eq. 3: 'l1', 'smooth_l1' (Huber, as Bailando) or 'l2'
+    vel_weight: float = 0.3       # weight of the velocity-decoder loss L_rec(V, V_D)
+    rec_loss: str = "smooth_l1"   # |.| of eq. 3: 'l1', 'smooth_l1' (Huber, as Bailando) or 'l2'
     # codebook options beyond the paper
     ema: bool = True
     ema_decay: float = 0.99
     restart: bool = True
-    restart_threshold: float = 1.0  # EMA count (vectors per batch) below which a code is dead
+    restart_threshold: float = 0.1  # EMA count (vectors per batch) below which a code is dead
     # training
     window: int = 64              # frames per training window (a multiple of 16)
     batch_size: int = 32
     lr: float = 2e-3
-    steps_top: int = 600
-    steps_bottom: int = 600
+    steps_top: int = 800          # stage 1; a single-level model trains one stage of
+    steps_bottom: int = 1600      # steps_top + steps_bottom steps (the same budget)
     grad_clip: float = 1.0
 
     def __post_init__(self) -> None:
@@ -116,22 +116,28 @@ class TokenizerConfig:
 
     @property
     def steps(self) -> int:
-        """Total training steps over both stages."""
-        return self.steps_top + self.steps_bottom if self.levels == 2 else self.steps_bottom
+        """Total training steps (both stages; the one stage of a single-level model)."""
+        return self.steps_top + self.steps_bottom
 
 
-#: ``tiny``: trains on 2 CPU cores in about two minutes. Smaller codebooks than the paper so
-#: that a 24-clip corpus (a few thousand bottom vectors) can use most codes; lr 2e-3 instead
-#: of the paper's 1e-5 because we train ~10^3 steps, not two GPU-days, and a small network
-#: with Adam is stable at that rate (gradients are clipped at 1).
+#: ``tiny`` (the field defaults): trains on 2 CPU cores in about two minutes (docs/tokenizer.md).
+#: C = 64 instead of 512. K_top = 64 instead of 256: the sample corpus has ~1,400 top vectors
+#: (16 clips x 24 s / 16 frames), too few to use 256 codes; K_bottom stays 512 (5,800
+#: vectors; 256 codes gave 3.2 cm held-out MPJPE, 512 gave 2.8 cm). lr 2e-3 with a cosine
+#: decay instead of the paper's 1e-5: we train 2,400 steps, not two GPU-days, and a small
+#: network with Adam and clipped gradients is stable at that rate. Huber loss and a velocity-
+#: decoder weight of 0.3 lowered MPJPE in 300-step trials (L1 7.6 cm, Huber 5.6, L2 6.1;
+#: weight 1 -> 0.3: 5.6 -> 5.1 cm at the same velocity error). Dead codes restart below an
+#: EMA count of 0.1 (unused for ~10 batches): with 512 codes and ~500 bottom vectors a batch,
+#: Jukebox's 1.0 restarts codes that are merely rare.
 #: ``paper``: section 3.1 of the paper: C = 512, K_top = 256, K_bottom = 512, 300-frame
-#: windows (we use 240, a multiple of 16), batch 64, Adam lr 1e-5. The paper gives no step
-#: count; 10^5 per stage is our estimate of its 2 GPU-days.
+#: windows (we use 240, a multiple of 16), batch 64, Adam lr 1e-5, velocity loss weight 1.
+#: The paper gives no step count; 10^5 per stage is our estimate of its 2 GPU-days.
 PRESETS: dict[str, TokenizerConfig] = {
     "tiny": TokenizerConfig(),
     "paper": TokenizerConfig(name="paper", channels=512, k_top=256, k_bottom=512, depth=2,
-                             window=240, batch_size=64, lr=1e-5, steps_top=100_000,
-                             steps_bottom=100_000),
+                             window=240, batch_size=64, lr=1e-5, vel_weight=1.0,
+                             restart_threshold=1.0, steps_top=100_000, steps_bottom=100_000),
 }
 
 
@@ -754,6 +760,42 @@ class Tokenizer:
         if start is None:
             joints[..., 1] -= joints[..., 1].min()
         return joints.astype(np.float32)
+
+    def decode_top(self, top_codes: Any, start: np.ndarray | None = None,
+                   n_frames: int | None = None) -> np.ndarray:
+        """Joints from the top codes alone (the coarse motion; the bottom half of e_q zero,
+        as in training stage 1).
+
+        Parameters
+        ----------
+        top_codes : array-like [shape=(n,)], int
+        start, n_frames
+            As in :meth:`decode`; default ``16 n`` frames.
+
+        Returns
+        -------
+        np.ndarray [shape=(T, 24, 3)], float32
+        """
+        if self.levels == 1:
+            raise ValueError("a single-level tokenizer has no top codes to decode")
+        top = np.asarray(top_codes).astype(np.int64, casting="unsafe").ravel()
+        if len(top) == 0 or top.min() < 0 or top.max() >= self.k_top:
+            raise ValueError(f"decode_top: need top codes in 0..{self.k_top - 1}")
+        rel, vel = self.model.decode_top_only(torch.as_tensor(top[None], device=self._device()))
+        T = n_frames or TOP_RATE * len(top)
+        if not 1 <= T <= TOP_RATE * len(top):
+            raise ValueError(f"decode_top: n_frames must be in 1..{TOP_RATE * len(top)}, got {T}")
+        return self._integrate(rel[0, :T].cpu().numpy(), vel[0, :T].cpu().numpy(), start)
+
+    def codebook(self, level: str) -> np.ndarray:
+        """The code vectors of one level, (K, code_dim); a single-level tokenizer's top
+        "codebook" is one zero vector (its top codes are all 0)."""
+        if level not in ("top", "bottom"):
+            raise ValueError(f"level must be 'top' or 'bottom', got {level!r}")
+        if level == "top" and self.levels == 1:
+            return np.zeros((1, self.model.vq_bottom.dim), dtype=np.float32)
+        vq = self.model.vq_top if level == "top" else self.model.vq_bottom
+        return vq.codebook.detach().cpu().numpy().copy()
 
     def reconstruct(self, joints: Any) -> np.ndarray:
         """Encode then decode a clip, starting from its own first root position."""

@@ -62,6 +62,7 @@ def test_train_tokenizer_outputs(corpus_dir, tmp_path):
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     assert on_disk["mpjpe_m"] == m["mpjpe_m"] and m["eval_split"] == "test"
     assert 0 < m["mpjpe_m"] < 1.0 and m["root_velocity_error_mps"] >= 0
+    assert m["joint_velocity_error_mps"] > 0 and m["joint_acceleration_error_mps2"] > 0
     for level in ("top", "bottom"):
         u = m[f"{level}_usage"]
         assert 0 < u["used"] <= 1 and 1 <= u["perplexity"] and u["n"] > 0

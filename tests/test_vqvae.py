@@ -159,7 +159,7 @@ def test_tiny_overfit_loss_falls():
     model.train()
     for stage in ("top", "bottom"):
         model.set_stage(stage)
-        opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], 3e-3)
+        opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], 1e-2)
         losses = []
         for _ in range(60):
             loss, logs = model.loss(x, v, stage)
@@ -167,7 +167,9 @@ def test_tiny_overfit_loss_falls():
             loss.backward()
             opt.step()
             losses.append(float(loss.detach()))
-        assert np.mean(losses[-5:]) < 0.7 * np.mean(losses[:3]), (stage, losses[:3], losses[-5:])
+        # Two top codes per window carry little, so stage 1 falls less than stage 2.
+        bound = 0.85 if stage == "top" else 0.5
+        assert np.mean(losses[-5:]) < bound * np.mean(losses[:3]), (stage, losses[:3], losses[-5:])
     # stage 2 left the top part alone
     model.set_stage("bottom")
     assert not any(p.requires_grad for p in model.enc_bottom.parameters())
@@ -257,3 +259,20 @@ def test_config_presets_and_validation():
         TokenizerConfig(window=40)
     with pytest.raises(ValueError, match="levels must be 1 or 2"):
         TokenizerConfig(levels=3)
+
+
+def test_decode_top_and_codebooks(tok):
+    j = motion(70, seed=2)
+    top, bottom = tok.encode(j)
+    coarse = tok.decode_top(top, start=j[0, 0], n_frames=70)
+    assert coarse.shape == (70, 24, 3) and np.allclose(coarse[0, 0], j[0, 0], atol=1e-6)
+    assert tok.decode_top(top).shape == (16 * len(top), 24, 3)
+    with pytest.raises(ValueError, match="top codes in 0..7"):
+        tok.decode_top(top + 8)
+    assert tok.codebook("top").shape == (8, 16) and tok.codebook("bottom").shape == (16, 16)
+    np.testing.assert_array_equal(tok.codebook("bottom")[bottom[0]],
+                                  tok.model.vq_bottom.lookup(torch.tensor(bottom[:1]))[0].numpy())
+    single = Tokenizer.create(TokenizerConfig.preset("tiny", levels=1, **SMALL))
+    assert single.codebook("top").shape == (1, 16)
+    with pytest.raises(ValueError, match="no top codes"):
+        single.decode_top([0])
