@@ -135,8 +135,8 @@ class Budget:
 #: ``full``: what docs/results.md reports; about 20-25 minutes on 2 busy CPU cores.
 #: ``quick``: plumbing only (tests, notebook): every row, tiny budgets, well under a minute.
 BUDGETS: dict[str, Budget] = {
-    "full": Budget("full", n_clips=48, duration=12.0, tokenizer_steps=600, style_steps=200,
-                   interpolator_steps=300, ar_steps=400, ar_context=64, per_track=2,
+    "full": Budget("full", n_clips=48, duration=12.0, tokenizer_steps=1600, style_steps=200,
+                   interpolator_steps=400, ar_steps=600, ar_context=64, per_track=2,
                    n_trials=50),
     "quick": Budget("quick", n_clips=16, duration=4.0, tokenizer_steps=8, style_steps=4,
                     interpolator_steps=4, ar_steps=4, ar_context=16, per_track=1, n_trials=5),
