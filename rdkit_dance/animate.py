@@ -804,7 +804,7 @@ def _progress(it, total: int, enabled: bool, desc: str):
         return it
     from tqdm.auto import tqdm
 
-    return tqdm(it, total=total, desc=desc, unit="frame")
+    return tqdm(it, total=total, desc=desc, unit="frame", mininterval=1.0)
 
 
 def write_gif(dance: Dance | np.ndarray, path: str | Path, size: Sequence[int] = (480, 360),

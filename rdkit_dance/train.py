@@ -229,8 +229,10 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
         if world > 1:
             torch.distributed.barrier()
 
+    # mininterval + refresh=False below: a notebook bar is a widget, and every refresh is a
+    # kernel message; thousands of them swamp the front end (and nbval's output reader).
     bar = tqdm(total=total, initial=result.step, disable=not progress or rank != 0,
-               desc=kind, dynamic_ncols=True)
+               desc=kind, dynamic_ncols=True, mininterval=1.0)
     try:
         for si in range(stage_idx, len(stages)):
             stage = stages[si]
@@ -275,7 +277,7 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
                     entry = {"step": gstep, "stage": stage.name}
                     entry.update({k: round(float(v), 6) for k, v in zip(log_acc, mean.tolist())})
                     result.history.append(entry)
-                    bar.set_postfix({k: f"{entry[k]:.4g}" for k in list(log_acc)[:3]})
+                    bar.set_postfix({k: f"{entry[k]:.4g}" for k in list(log_acc)[:3]}, refresh=False)
                     log_acc, log_n = {}, 0
                 bar.update(1)
                 result.step = gstep
