@@ -431,13 +431,19 @@ class MotionVQVAE(nn.Module):
         self.dec_motion = _decoder(c_q, c, d, 2, cfg.depth)                 # D
         self.dec_vel = _decoder(c_q, c, 3, 2, cfg.depth)                    # D_v
         if cfg.levels == 2:
-            # The stage-1 "decoder from top alone" is D itself with the bottom half of e_q
+            # Stage 1's "decoder from top alone" is D itself with the bottom half of e_q
             # zero. Its weights on the bottom half start at zero, so stage 2 starts exactly
             # where stage 1 ended and learns only what the bottom codes add (a fresh decoder
             # in stage 2 spent most of its steps relearning the top's reconstruction).
             with torch.no_grad():
                 for dec in (self.dec_motion, self.dec_vel):
                     dec[0].weight[:, cd:].zero_()
+            # Stage 2 then tunes D for real bottom codes, after which it no longer decodes
+            # the top alone; a frozen copy of D and D_v taken when stage 2 starts keeps the
+            # stage-1 decoder for decode_top / decode_code('top').
+            self.dec_top_motion = _decoder(c_q, c, d, 2, cfg.depth)
+            self.dec_top_vel = _decoder(c_q, c, 3, 2, cfg.depth)
+            self.register_buffer("top_decoder_saved", torch.tensor(False))
 
     # -- normalisation -----------------------------------------------------------------------
     @torch.no_grad()
@@ -478,12 +484,16 @@ class MotionVQVAE(nn.Module):
     def _decode_q(self, q_t: torch.Tensor | None,
                   q_b: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """Quantised features (B, C', T/16) and (B, C', T/4) -> normalised motion (B, T, 3J)
-        and velocity (B, T, 3). ``q_b=None`` decodes from the top codes alone."""
+        and velocity (B, T, 3). ``q_b=None`` decodes from the top codes alone (with the
+        stage-1 decoder once stage 2 has started)."""
+        dec_m, dec_v = self.dec_motion, self.dec_vel
         if q_t is not None:
             # Each top code covers exactly the 4 bottom slots under it: repeat, then concat.
             up = q_t.repeat_interleave(TOP_RATE // BOTTOM_RATE, dim=2)
+            if q_b is None and bool(self.top_decoder_saved):
+                dec_m, dec_v = self.dec_top_motion, self.dec_top_vel
             q_b = torch.cat([up, torch.zeros_like(up) if q_b is None else q_b], 1)
-        return self.dec_motion(q_b).transpose(1, 2), self.dec_vel(q_b).transpose(1, 2)
+        return dec_m(q_b).transpose(1, 2), dec_v(q_b).transpose(1, 2)
 
     @torch.no_grad()
     def encode(self, rel: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -533,6 +543,11 @@ class MotionVQVAE(nn.Module):
                 p.requires_grad_(True)
         if two:
             self.vq_top.frozen = stage != "top"
+            if stage == "bottom" and not bool(self.top_decoder_saved):
+                with torch.no_grad():  # keep the stage-1 decoder (once; a resume finds it saved)
+                    self.dec_top_motion.load_state_dict(self.dec_motion.state_dict())
+                    self.dec_top_vel.load_state_dict(self.dec_vel.state_dict())
+                    self.top_decoder_saved.fill_(True)
         self.vq_bottom.frozen = stage != "bottom"
 
     def loss(self, rel: torch.Tensor, vel: torch.Tensor, stage: str) -> tuple[torch.Tensor, dict]:
@@ -893,11 +908,25 @@ class Tokenizer:
         file = path / CHECKPOINT_FILE if path.is_dir() else path
         config, state, _ = load_checkpoint(file, CHECKPOINT_KIND, TokenizerConfig, map_location)
         model = MotionVQVAE(config)
+        if not isinstance(state, dict) or not isinstance(state.get("model"), dict):
+            raise CheckpointError(f"{file}: no model weights in the checkpoint")
         try:
-            model.load_state_dict(state["model"])
-        except (RuntimeError, KeyError) as exc:
-            first = str(exc).strip().splitlines()[0]
-            raise CheckpointError(f"{file}: weights do not fit its config ({first})") from None
+            result = model.load_state_dict(state["model"], strict=False)
+        except RuntimeError as exc:  # a tensor of the wrong shape
+            lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+            raise CheckpointError(f"{file}: weights do not fit its config "
+                                  f"({lines[1] if len(lines) > 1 else lines[0]})") from None
+        # Tokenizers saved before the stage-1 decoder was kept lack only that copy: they
+        # load, and decode the top codes alone with D (coarser galleries; retrain to fix).
+        missing = [k for k in result.missing_keys
+                   if not (k.startswith(("dec_top_motion.", "dec_top_vel.")) or k == "top_decoder_saved")]
+        bad = []
+        for what, keys in (("missing", missing), ("unexpected", result.unexpected_keys)):
+            if keys:
+                bad.append(f"{len(keys)} {what} tensors, e.g. {keys[0]!r}")
+        if bad:
+            raise CheckpointError(f"{file}: weights do not fit its config ({'; '.join(bad)}); "
+                                  f"written by another version of rdkit_dance? Retrain it")
         return cls(model.to(map_location))
 
 

@@ -157,8 +157,11 @@ def test_tiny_overfit_loss_falls():
     x = torch.as_tensor(rel.reshape(4, 32, -1))
     v = torch.as_tensor(vel.reshape(4, 32, 3))
     model.train()
+    codes = torch.tensor([[1, 2, 3]])
     for stage in ("top", "bottom"):
         model.set_stage(stage)
+        if stage == "bottom":  # the stage-1 decoder was kept: top-only decoding is frozen
+            coarse = model.decode_top_only(codes)[0]
         opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], 1e-2)
         losses = []
         for _ in range(60):
@@ -170,7 +173,9 @@ def test_tiny_overfit_loss_falls():
         # Two top codes per window carry little, so stage 1 falls less than stage 2.
         bound = 0.85 if stage == "top" else 0.5
         assert np.mean(losses[-5:]) < bound * np.mean(losses[:3]), (stage, losses[:3], losses[-5:])
-    # stage 2 left the top part alone
+    # stage 2 left the top part alone, and top-only decoding still uses the stage-1 decoder
+    assert torch.equal(model.decode_top_only(codes)[0], coarse)
+    assert not torch.equal(model.dec_motion[0].weight, model.dec_top_motion[0].weight)
     model.set_stage("bottom")
     assert not any(p.requires_grad for p in model.enc_bottom.parameters())
     assert model.vq_top.frozen and not model.vq_bottom.frozen
@@ -276,3 +281,16 @@ def test_decode_top_and_codebooks(tok):
     assert single.codebook("top").shape == (1, 16)
     with pytest.raises(ValueError, match="no top codes"):
         single.decode_top([0])
+
+
+def test_older_checkpoint_without_stage1_decoder_copy_still_loads(tok, tmp_path):
+    state = {k: v for k, v in tok.model.state_dict().items()
+             if not k.startswith(("dec_top_", "top_decoder_saved"))}
+    save_checkpoint(tmp_path / "tokenizer.pt", "tokenizer", tok.config, {"model": state})
+    old = Tokenizer.load(tmp_path)
+    assert not bool(old.model.top_decoder_saved)   # decodes the top alone with D
+    assert old.decode_top([1, 2]).shape == (32, 24, 3)
+    del state["dec_motion.0.weight"]
+    save_checkpoint(tmp_path / "tokenizer.pt", "tokenizer", tok.config, {"model": state})
+    with pytest.raises(CheckpointError, match="1 missing tensors, e.g. 'dec_motion.0.weight'"):
+        Tokenizer.load(tmp_path)
