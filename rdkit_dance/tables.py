@@ -49,11 +49,15 @@ import numpy as np
 
 from .skeleton import FPS
 
-__all__ = ["Budget", "BUDGETS", "ROWS", "COLUMNS", "run_tables", "format_results",
+__all__ = ["Budget", "BUDGETS", "ROWS", "COLUMNS", "CORRECTED_COLUMNS", "run_tables", "format_results",
            "markdown_table", "load_results", "TablesError", "register_cli", "PAPER_TABLES"]
 
 #: Metric columns, in table order.
 COLUMNS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BAS", "BAS_chance", "PFC")
+#: The same FID/Dist on the corrected features (``metrics.kinetic_features(corrected=True)``:
+#: no acceleration slip; geometric velocities at the true 1/60 s).
+CORRECTED_COLUMNS = ("FID_k_corrected", "FID_g_corrected", "Dist_k_corrected",
+                     "Dist_g_corrected")
 
 #: Row key -> label, in table order.
 ROWS: dict[str, str] = {
@@ -396,23 +400,41 @@ def _generator(row: str, trainer: _Trainer) -> Callable[[_Track, int], Any]:
 
 # -- evaluation -------------------------------------------------------------------------------
 
+def _ref_features(ref: list) -> dict:
+    """Kinetic and geometric features of the reference set, reference and corrected
+    variants, with the masks of the features that vary over it."""
+    from .metrics import geometric_features, kinetic_features
+    out = {}
+    for suffix, corrected in (("", False), ("_corrected", True)):
+        for level, extract in (("k", kinetic_features), ("g", geometric_features)):
+            f = np.stack([extract(d, corrected=corrected) for d in ref])
+            out[level + suffix] = f
+            out[level + suffix + "_keep"] = _constant_features(f)
+    return out
+
+
 def _evaluate(pred: list, beats: list, ref: list, ref_feats: dict, n_trials: int,
               seed: int) -> tuple[dict, list]:
-    """One row and seed: :func:`metrics.evaluate`, then FID and Dist again without the
-    features that are constant over the reference set (see :func:`_constant_features`)."""
+    """One row and seed: :func:`metrics.evaluate` (reference features), then FID and Dist
+    without the features that are constant over the reference set (see
+    :func:`_constant_features`), and FID/Dist on the corrected features (``*_corrected``)."""
     from .metrics import diversity, evaluate, fid, geometric_features, kinetic_features
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         r = evaluate(pred, ref, music_beats=beats, n_trials=n_trials, seed=seed)
         out = {c: (None if r[c] is None else float(r[c])) for c in COLUMNS}
-        for level, extract in (("k", kinetic_features), ("g", geometric_features)):
-            keep = ref_feats[level + "_keep"]
-            out[f"FID_{level}_all"], out[f"Dist_{level}_all"] = out[f"FID_{level}"], out[f"Dist_{level}"]
-            if keep.all():
-                continue
-            p = np.stack([extract(d) for d in pred])[:, keep]
-            g = ref_feats[level][:, keep]
-            out[f"FID_{level}"], out[f"Dist_{level}"] = fid(p, g), diversity(p, g)
+        for level in ("k", "g"):
+            out[f"FID_{level}_all"] = out[f"FID_{level}"]
+            out[f"Dist_{level}_all"] = out[f"Dist_{level}"]
+        for suffix, corrected in (("", False), ("_corrected", True)):
+            for level, extract in (("k", kinetic_features), ("g", geometric_features)):
+                keep = ref_feats[level + suffix + "_keep"]
+                if not suffix and keep.all():
+                    continue                      # evaluate's numbers are the ones
+                p = np.stack([extract(d, corrected=corrected) for d in pred])[:, keep]
+                g = ref_feats[level + suffix][:, keep]
+                out[f"FID_{level}{suffix}"] = fid(p, g)
+                out[f"Dist_{level}{suffix}"] = diversity(p, g)
     msgs = sorted({str(w.message) for w in caught if "constant over the ground truth"
                    not in str(w.message)})
     out.update(n_pred=r["n_pred"], n_gt=r["n_gt"])
@@ -433,8 +455,10 @@ def _constant_features(feats: np.ndarray) -> np.ndarray:
 
 
 def _summary(per_seed: list[dict]) -> tuple[dict, dict]:
+    """Mean and std (ddof 1) over seeds of every metric in the per-seed dicts."""
+    keys = [k for k in per_seed[0] if k not in ("seed", "n_pred", "n_gt")] if per_seed else []
     mean, std = {}, {}
-    for c in COLUMNS:
+    for c in list(COLUMNS) + [k for k in keys if k not in COLUMNS]:
         v = np.array([s[c] for s in per_seed if s.get(c) is not None], dtype=np.float64)
         mean[c] = float(v.mean()) if len(v) else None
         std[c] = float(v.std(ddof=1)) if len(v) > 1 else (0.0 if len(v) else None)
@@ -507,10 +531,10 @@ def run_tables(out_dir: str | Path, n_clips: int | None = None, seeds: Sequence[
     """
     from . import __version__
     from .datasets import load_corpus
-    from .metrics import beat_align_chance, beat_align_score, diversity, kinetic_features, \
-        geometric_features, pfc
+    from .metrics import beat_align_chance, beat_align_score, diversity, pfc
     from .synth import make_corpus
     t_start = time.perf_counter()
+    source = _source_version()          # the code as imported now, not after an hour's run
     say = log or (lambda s: None)
     rows, seeds, budget = _check_request(rows if rows is not None else list(ROWS), seeds, budget)
     if n_clips is not None:
@@ -545,10 +569,8 @@ def run_tables(out_dir: str | Path, n_clips: int | None = None, seeds: Sequence[
         f"{len(tracks)} test tracks; {budget.per_track} dance(s) per track and seed")
 
     # The reference set's own figures (what a "ground truth" row usually shows).
-    kg = np.stack([kinetic_features(d) for d in ref])
-    gg = np.stack([geometric_features(d) for d in ref])
-    ref_feats = {"k": kg, "g": gg, "k_keep": _constant_features(kg),
-                 "g_keep": _constant_features(gg)}
+    ref_feats = _ref_features(ref)
+    kg, gg = ref_feats["k"], ref_feats["g"]
     reference = {"n": len(ref),
                  "Dist_k": diversity(kg[:, ref_feats["k_keep"]], kg[:, ref_feats["k_keep"]]),
                  "Dist_g": diversity(gg[:, ref_feats["g_keep"]], gg[:, ref_feats["g_keep"]]),
@@ -595,7 +617,7 @@ def run_tables(out_dir: str | Path, n_clips: int | None = None, seeds: Sequence[
 
     n_gen = len(tracks) * budget.per_track
     result = {
-        "format": RESULTS_FORMAT, "rdkit_dance": __version__, "source": _source_version(),
+        "format": RESULTS_FORMAT, "rdkit_dance": __version__, "source": source,
         "command": _command(out_dir, budget, seeds, preset, rows, json_path),
         "preset": preset, "budget": dataclasses.asdict(budget), "seeds": seeds,
         "train_seed": train_seed, "corpus_seed": corpus_seed,
@@ -725,47 +747,52 @@ def _budget_text(parts: list[dict]) -> str:
     return f"{', '.join(steps)} steps; {secs:.0f} s{shared}"
 
 
-def format_results(result: dict, budget: bool = True) -> str:
-    """An aligned text table of :func:`run_tables`' result (mean ± std over seeds)."""
-    head = ["method"] + list(COLUMNS) + (["training"] if budget else [])
+def _rows(result: dict, columns: Sequence[str], budget: bool) -> tuple[list[str], list[list[str]]]:
+    head = ["method"] + [c.replace("_corrected", "*") for c in columns] + \
+        (["training budget"] if budget else [])
     body = []
-    for key, r in result["rows"].items():
+    for r in result["rows"].values():
         if r.get("error"):
             body.append([r["label"], f"failed: {r['error']}"] + [""] * (len(head) - 2))
             continue
-        cells = [r["label"]] + [_cell(r["mean"][c], r["std"][c], c) for c in COLUMNS]
+        cells = [r["label"]] + [_cell(r["mean"].get(c), r["std"].get(c), c) for c in columns]
         if budget:
             cells.append(_budget_text(r.get("training", [])))
         body.append(cells)
+    return head, body
+
+
+def format_results(result: dict, budget: bool = True,
+                   columns: Sequence[str] = COLUMNS) -> str:
+    """An aligned text table of :func:`run_tables`' result (mean ± std over seeds).
+
+    ``columns=CORRECTED_COLUMNS`` shows FID/Dist on the corrected features (marked ``*``).
+    """
+    head, body = _rows(result, columns, budget)
     widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
-    lines = ["  ".join(h.ljust(w) if i in (0, len(head) - 1) else h.rjust(w)
-                       for i, (h, w) in enumerate(zip(head, widths)))]
-    for b in body:
-        lines.append("  ".join(x.ljust(w) if i in (0, len(head) - 1) else x.rjust(w)
-                               for i, (x, w) in enumerate(zip(b, widths))))
+    last = len(head) - 1 if budget else -1
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(x.ljust(w) if i in (0, last) else x.rjust(w)
+                         for i, (x, w) in enumerate(zip(cells, widths)))
+    lines = [line(head)] + [line(b) for b in body]
     ref = result.get("reference", {})
     c = result.get("corpus", {})
+    nan = float("nan")
     lines.append(f"({len(result.get('seeds', []))} seeds; {c.get('generated_per_seed')} generated "
                  f"vs {c.get('reference_dances')} reference dances per seed; reference set: "
-                 f"Dist_k {ref.get('Dist_k', float('nan')):.2f}, Dist_g "
-                 f"{ref.get('Dist_g', float('nan')):.2f}, BAS {ref.get('BAS', float('nan')):.3f} "
-                 f"(chance {ref.get('BAS_chance', float('nan')):.3f}), PFC "
-                 f"{ref.get('PFC', float('nan')):.2f})")
+                 f"Dist_k {ref.get('Dist_k', nan):.2f}, Dist_g {ref.get('Dist_g', nan):.2f}, "
+                 f"BAS {ref.get('BAS', nan):.3f} (chance {ref.get('BAS_chance', nan):.3f}), "
+                 f"PFC {ref.get('PFC', nan):.2f})")
     return "\n".join(lines)
 
 
-def markdown_table(result: dict, budget: bool = True) -> str:
+def markdown_table(result: dict, budget: bool = True,
+                   columns: Sequence[str] = COLUMNS) -> str:
     """The same table as GitHub markdown (for ``docs/results.md``)."""
-    head = ["method"] + list(COLUMNS) + (["training budget"] if budget else [])
+    head, body = _rows(result, columns, budget)
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in result["rows"].values():
-        if r.get("error"):
-            lines.append(f"| {r['label']} | failed: {r['error']} |" + " |" * (len(head) - 2))
-            continue
-        cells = [r["label"]] + [_cell(r["mean"][c], r["std"][c], c) for c in COLUMNS]
-        if budget:
-            cells.append(_budget_text(r.get("training", [])))
-        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["| " + " | ".join(b) + " |" for b in body]
     return "\n".join(lines)
 
 
@@ -777,6 +804,8 @@ def _cmd_tables(args: Any) -> int:
                         budget=budget, rows=args.rows, json_path=args.json,
                         progress=not args.quiet, log=None if args.quiet else print)
     print(format_results(result))
+    print("\nFID and Dist on the corrected features (*):")
+    print(format_results(result, budget=False, columns=CORRECTED_COLUMNS))
     for r in result["rows"].values():
         for w in r.get("warnings", []):
             print(f"warning ({r['label']}): {w}")

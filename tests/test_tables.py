@@ -39,6 +39,8 @@ def test_every_row_present_finite_with_budget(quick):
             assert math.isfinite(row["mean"][c]), (key, c)
             assert row["std"][c] >= 0.0
         assert 0.0 <= row["mean"]["BAS"] <= 1.0 and 0.0 <= row["mean"]["BAS_chance"] <= 1.0
+        for c in tables.CORRECTED_COLUMNS:
+            assert math.isfinite(row["mean"][c]) and row["std"][c] >= 0.0, (key, c)
         # Each seed scored the generated set against the whole reference set.
         for s in row["per_seed"]:
             assert s["n_pred"] == result["corpus"]["generated_per_seed"]
@@ -76,6 +78,11 @@ def test_json_files_and_tables(quick):
     for label in ROWS.values():
         assert label in text and f"| {label} |" in md
     assert "±" in text
+    corrected = tables.format_results(on_disk, budget=False, columns=tables.CORRECTED_COLUMNS)
+    assert "FID_k*" in corrected and "training" not in corrected
+    # The corrected kinetic features have no acceleration slip, so they differ.
+    ours = on_disk["rows"]["ours"]["mean"]
+    assert ours["FID_k_corrected"] != ours["FID_k"]
     assert len(md.splitlines()) == 2 + len(ROWS)
     # Every row folder except the baselines' is a loadable bundle.
     from rdkit_dance.pipeline import load_bundle
