@@ -14,18 +14,20 @@ on by default because codebook collapse is the usual way a VQ-VAE fails: EMA cod
 updates (van den Oord et al. 2017, appendix; Razavi et al. 2019) and restarting dead codes
 from encoder outputs (Dhariwal et al. 2020, Jukebox).
 
-Training has the paper's two stages: stage 1 trains E1, E2, the top codebook and a decoder
-from the top codes alone; stage 2 freezes them and trains the bottom codebook and the final
-decoders D and D_v. Loss (eq. 2, 3)::
+Training has the paper's two stages: stage 1 trains E1, E2, the top codebook and the
+decoders fed the top codes alone (the bottom half of e_q zero); stage 2 freezes the top part
+and trains the bottom codebook and the decoders D and D_v, starting from stage 1's. Loss
+(eq. 2, 3)::
 
     L_rec(M, M_D) = |M - M_D| + α|M' - M'_D| + β|M'' - M''_D|     α = 0.8, β = 0.9
     L = L_rec(M, M_D) + λ_v L_rec(V, V_D) + ||sg[e] - e_q||² + ω||e - sg[e_q]||²,  ω = 0.15
 
 With EMA the codebook term ||sg[e] - e_q||² is replaced by the EMA update (it moves every
 code to the running mean of the encoder vectors assigned to it, which is what that term's
-gradient does on average). |.| is the mean absolute error (L1): the paper writes a norm
-without a square, L1 is robust to the few large errors of fast limbs, and it is what Bailando
-uses for the same decoder.
+gradient does on average). |.| is the Huber loss by default (``rec_loss``; β = 1 in
+normalised units, as Bailando): quadratic for small errors, so the difference terms do not
+pull with a constant-size L1 gradient on tiny differences, linear for the few large errors of
+fast limbs. It gave lower error than L1 or L2 in our trials (docs/tokenizer.md).
 
 The :class:`Tokenizer` wrapper is what the rest of the package uses: ``encode(joints)`` and
 ``decode(top_codes, bottom_codes)``, ``decode_code`` for galleries, ``save``/``load``.
@@ -43,13 +45,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .checkpoint import CheckpointError, config_to_dict, load_checkpoint, save_checkpoint
-from .motion import Dance, MotionError, from_root_relative, to_root_relative, validate_joints
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .motion import Dance, MotionError, from_root_relative, validate_joints
 from .skeleton import FPS, NUM_JOINTS
 
 __all__ = ["TokenizerConfig", "PRESETS", "Quantizer", "MotionVQVAE", "Tokenizer", "code_usage",
            "reconstruction_loss", "TOP_RATE", "BOTTOM_RATE", "train_tokenizer",
-           "register_train_cli"]
+           "register_train_cli", "CHECKPOINT_KIND", "CHECKPOINT_FILE"]
 
 #: Frames per top code (two ×4 downsamplings) and per bottom code, at 60 fps.
 TOP_RATE = 16
