@@ -93,7 +93,8 @@ def main() -> None:
                "joint_vel_err_mps": round(m["joint_velocity_error_mps"], 3),
                "joint_acc_err_mps2": round(m["joint_acceleration_error_mps2"], 2),
                "top_used": m.get("top_usage", {}).get("used"),
-               "top_perplexity": round(m["top_usage"]["perplexity"], 1) if "top_usage" in m else None,
+               "top_perplexity": (round(m["top_usage"]["perplexity"], 1) if "top_usage" in m
+                                  else None),
                "bottom_used": m["bottom_usage"]["used"],
                "bottom_perplexity": round(m["bottom_usage"]["perplexity"], 1),
                "test_bottom_used": m["test_bottom_usage"]["used"]}

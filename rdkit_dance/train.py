@@ -277,7 +277,8 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
                     entry = {"step": gstep, "stage": stage.name}
                     entry.update({k: round(float(v), 6) for k, v in zip(log_acc, mean.tolist())})
                     result.history.append(entry)
-                    bar.set_postfix({k: f"{entry[k]:.4g}" for k in list(log_acc)[:3]}, refresh=False)
+                    bar.set_postfix({k: f"{entry[k]:.4g}" for k in list(log_acc)[:3]},
+                                    refresh=False)
                     log_acc, log_n = {}, 0
                 bar.update(1)
                 result.step = gstep

@@ -344,7 +344,10 @@ def _trunk(conv: nn.Module) -> nn.Module:
     default init every layer shrinks the signal ~3x and the stacked linear trunk learns
     slowly from near zero (a deep-linear-network saddle)."""
     w = conv.weight
-    fan_in = w.shape[1] * w.shape[2] if isinstance(conv, nn.Conv1d) else w.shape[0] * w.shape[2] / conv.stride[0]
+    if isinstance(conv, nn.Conv1d):
+        fan_in = w.shape[1] * w.shape[2]
+    else:  # ConvTranspose1d: each output sums in_channels * kernel / stride inputs
+        fan_in = w.shape[0] * w.shape[2] / conv.stride[0]
     nn.init.normal_(w, 0.0, fan_in ** -0.5)
     nn.init.zeros_(conv.bias)
     return conv
@@ -465,7 +468,8 @@ class MotionVQVAE(nn.Module):
 
     def denormalise(self, m: torch.Tensor, v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         rel = m * self.std + self.mean
-        rel = torch.cat([torch.zeros_like(rel[..., :3]), rel[..., 3:]], -1)  # root is 0 by definition
+        # the root is 0 by definition
+        rel = torch.cat([torch.zeros_like(rel[..., :3]), rel[..., 3:]], -1)
         return rel, v * self.vel_std + self.vel_mean
 
     # -- encode / decode ---------------------------------------------------------------------
@@ -538,8 +542,8 @@ class MotionVQVAE(nn.Module):
                      self.dec_motion, self.dec_vel] if two else []
         for p in self.parameters():
             p.requires_grad_(False)
-        train = top_parts if stage == "top" else \
-            [self.pre_bottom, self.vq_bottom, self.dec_motion, self.dec_vel] + ([] if two else [self.enc_bottom])
+        bottom_parts = [self.pre_bottom, self.vq_bottom, self.dec_motion, self.dec_vel]
+        train = top_parts if stage == "top" else bottom_parts + ([] if two else [self.enc_bottom])
         for mod in train:
             for p in mod.parameters():
                 p.requires_grad_(True)
@@ -920,8 +924,8 @@ class Tokenizer:
                                   f"({lines[1] if len(lines) > 1 else lines[0]})") from None
         # Tokenizers saved before the stage-1 decoder was kept lack only that copy: they
         # load, and decode the top codes alone with D (coarser galleries; retrain to fix).
-        missing = [k for k in result.missing_keys
-                   if not (k.startswith(("dec_top_motion.", "dec_top_vel.")) or k == "top_decoder_saved")]
+        optional = ("dec_top_motion.", "dec_top_vel.", "top_decoder_saved")
+        missing = [k for k in result.missing_keys if not k.startswith(optional)]
         bad = []
         for what, keys in (("missing", missing), ("unexpected", result.unexpected_keys)):
             if keys:
@@ -956,7 +960,8 @@ def register_train_cli(train_sub: Any) -> None:
                    help="1 = single-level VQ-VAE ablation")
     p.add_argument("--no-vel-acc", action="store_true",
                    help="ablation: drop the velocity/acceleration loss terms (alpha = beta = 0)")
-    p.add_argument("--no-resume", action="store_true", help="start over even if a checkpoint exists")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start over even if a checkpoint exists")
     p.add_argument("--checkpoint-every", type=int, default=200)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cli_train_tokenizer)

@@ -43,9 +43,9 @@ def corpus_dir(tmp_path_factory):
     clips = []
     for i in range(6):
         name = f"clip{i}"
-        Dance(motion(96 + 16 * i, seed=i), genre="house" if i % 2 else "waltz").save(root / f"{name}.npz")
-        clips.append(Clip(name, root / f"{name}.npz", None, "house" if i % 2 else "waltz",
-                          "test" if i >= 4 else "train"))
+        genre = "house" if i % 2 else "waltz"
+        Dance(motion(96 + 16 * i, seed=i), genre=genre).save(root / f"{name}.npz")
+        clips.append(Clip(name, root / f"{name}.npz", None, genre, "test" if i >= 4 else "train"))
     write_corpus(root, clips)
     return root
 
