@@ -15,9 +15,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
+
+# OpenMP threads that spin while waiting make a 2-thread run 7-40x slower when other jobs
+# share the cores (measured on the 2-core dev machine); passive waiting costs nothing when
+# the machine is quiet. It must be set before torch loads the OpenMP runtime.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 VARIANTS = {
     "VQ-VAE-2 (tiny)": {},
