@@ -74,9 +74,9 @@ def _music(music: Any, max_duration: float | None = None) -> Any:
 def _beats_and_frames(m: Any) -> tuple[int, np.ndarray]:
     """Frames of the dance and its key frames, exactly as :func:`pipeline.generate` takes them."""
     from .audio import AudioError
-    from .pipeline import _key_frames
+    from .pipeline import beat_key_frames
     n_frames = int(round(m.duration * FPS))
-    frames = _key_frames(m.beat_frames, n_frames)
+    frames = beat_key_frames(m.beat_frames, n_frames)
     if len(frames) < 2:
         raise AudioError(f"{m.path or 'audio'}: {len(frames)} usable beat(s) in "
                          f"{m.duration:.1f} s; a dance needs at least two beats")

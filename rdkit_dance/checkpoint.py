@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["CHECKPOINT_VERSION", "CheckpointError", "save_checkpoint", "load_checkpoint",
-           "config_to_dict", "config_from_dict"]
+           "config_to_dict", "config_from_dict", "load_weights"]
 
 #: Bumped when the layout of ``state`` changes incompatibly.
 CHECKPOINT_VERSION = 1
@@ -115,3 +115,14 @@ def load_checkpoint(path: str | Path, kind: str, config_cls: type | None = None,
     if config_cls is not None:
         config = config_from_dict(config_cls, config, path)
     return config, payload["state"], payload.get("extra", {})
+
+
+def load_weights(model: Any, state: dict, path: str | Path) -> Any:
+    """Load ``state["model"]`` into ``model`` and return it in eval mode; weights that do not
+    fit the model built from the stored config give a :class:`CheckpointError`."""
+    try:
+        model.load_state_dict(state["model"])
+    except (KeyError, RuntimeError) as exc:
+        raise CheckpointError(f"{path}: weights do not fit the stored config "
+                              f"({str(exc).splitlines()[0]})") from None
+    return model.eval()

@@ -52,7 +52,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
 
 __all__ = ["InterpolatorConfig", "PoseInterpolator", "InterpolatorError", "end_weight",
            "span_loss", "joint_attention_mask", "decode_spans", "plan_top_keys",
@@ -591,13 +591,7 @@ class PoseInterpolator(nn.Module):
             Missing, corrupt, another kind, or weights that do not fit the stored config.
         """
         config, state, _ = load_checkpoint(path, CHECKPOINT_KIND, InterpolatorConfig, map_location)
-        model = cls(config)
-        try:
-            model.load_state_dict(state["model"])
-        except (KeyError, RuntimeError) as exc:
-            raise CheckpointError(f"{path}: weights do not fit the stored config "
-                                  f"({str(exc).splitlines()[0]})") from None
-        return model.eval()
+        return load_weights(cls(config), state, path)
 
 
 def _pick(logits: torch.Tensor, temperature: float, top_k: int | None,

@@ -26,7 +26,7 @@ from .motion import Dance
 from .skeleton import FPS
 
 __all__ = ["Bundle", "BundleError", "load_bundle", "default_bundle_path", "generate",
-           "sample_music_path", "BUNDLE_FORMAT", "train_all"]
+           "sample_music_path", "BUNDLE_FORMAT", "train_all", "beat_key_frames"]
 
 #: Layout version of a bundle folder's manifest.
 BUNDLE_FORMAT = 1
@@ -138,7 +138,7 @@ def load_bundle(folder: str | Path | None = None) -> Bundle:
 
 # -- the stages ------------------------------------------------------------------------------
 
-def _key_frames(beat_frames: np.ndarray, n_frames: int) -> np.ndarray:
+def beat_key_frames(beat_frames: np.ndarray, n_frames: int) -> np.ndarray:
     """Beat frames usable as key frames: inside the dance, at most one per bottom code.
 
     Two beats closer than one bottom code (4 frames, i.e. > 900 BPM) cannot both carry a key
@@ -215,7 +215,6 @@ def rigid_bones(joints: np.ndarray) -> np.ndarray:
     q = np.asarray(joints, dtype=np.float64)
     out = np.empty_like(q)
     out[:, 0] = q[:, 0]
-    done = {0}
     for p, kids in enumerate(children(PARENTS)):
         if not kids:
             continue
@@ -237,7 +236,6 @@ def rigid_bones(joints: np.ndarray) -> np.ndarray:
             D[:, 2, 2] = sign
             R = np.einsum("tji,tjk,tlk->til", Vt, D, U)        # R = V D U^T: maps A onto B
             out[:, kids] = out[:, p][:, None] + np.einsum("tij,nj->tni", R, A)
-        done.update(kids)
     return out.astype(np.float32)
 
 
@@ -332,7 +330,7 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
     t = time.perf_counter()
     m = music if isinstance(music, Music) else load_music(music, fps=FPS, max_duration=max_duration)
     n_frames = int(round(m.duration * FPS))
-    frames = _key_frames(m.beat_frames, n_frames)
+    frames = beat_key_frames(m.beat_frames, n_frames)
     name = m.path or "array"
     if len(frames) < 2:
         raise AudioError(f"{name}: {len(frames)} usable beat(s) in {m.duration:.1f} s; "

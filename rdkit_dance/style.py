@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from .checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
 from .motion import validate_joints
 from .skeleton import FPS, NUM_JOINTS
 
@@ -274,13 +274,7 @@ class StyleEncoder(nn.Module):
         if path.is_dir():
             path = path / MODEL_FILE
         config, state, _ = load_checkpoint(path, CHECKPOINT_KIND, StyleConfig, map_location)
-        model = cls(config)
-        try:
-            model.load_state_dict(state["model"])
-        except (KeyError, RuntimeError) as exc:
-            raise CheckpointError(f"{path}: weights do not fit the stored config "
-                                  f"({str(exc).splitlines()[0]})") from None
-        return model.eval()
+        return load_weights(cls(config), state, path)
 
 
 def load_style(path: str | Path) -> StyleEncoder:

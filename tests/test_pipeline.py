@@ -16,7 +16,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from rdkit_dance import load_dance  # noqa: E402
-from rdkit_dance.pipeline import (BundleError, _key_frames, _parse_pins, decode_codes,  # noqa: E402
+from rdkit_dance.pipeline import (BundleError, _parse_pins, beat_key_frames, decode_codes,  # noqa: E402
                                   feet_on_floor, generate, load_bundle, rigid_bones, train_all)
 
 
@@ -106,7 +106,7 @@ def test_long_music_decodes_in_chunks(bundle):
 
 
 def test_helpers():
-    assert list(_key_frames(np.array([0, 2, 5, 9, 9, 30, 200]), 100)) == [0, 5, 9, 30]
+    assert list(beat_key_frames(np.array([0, 2, 5, 9, 9, 30, 200]), 100)) == [0, 5, 9, 30]
     j = np.zeros((300, 24, 3), np.float32)
     j[:, :, 1] = np.linspace(0, 0.5, 300)[:, None] + 0.1  # slow drift upwards
     j[150:160, :, 1] += 0.3  # a jump
