@@ -11,13 +11,18 @@ Prints the figures recorded in ``docs/interpolator.md``:
 * optionally (``--ablations``) the paper's Table 3 ablations: plain causal attention without
   T -> B fusion, and no style vector;
 * decoding throughput, codes per second, with all held-out spans in one padded batch with the
-  key/value cache vs one span at a time.
+  key/value cache vs one span at a time;
+* ``--alpha-study``: only that, instead: the bottom model alone, alpha = 0 vs 2 (``--alphas``)
+  over ``--seeds``, in three training regimes (the tiny preset; a short run of 200 steps; a
+  small network of 1 layer and 32 channels), with the codes next to the keys split into
+  right after p_start and right before p_end, and the per-seed paired difference.
 
 Usage::
 
     python benchmarks/bench_interpolator.py                      # sample corpus, 2 threads
     python benchmarks/bench_interpolator.py --ablations --seeds 0 1 2    # docs/interpolator.md
     python benchmarks/bench_interpolator.py --data DIR --tokenizer DIR --json out.json
+    python benchmarks/bench_interpolator.py --alpha-study --seeds 0 1 2 3 4 --threads 1
 
 Without ``--data`` the sample corpus is regenerated at its default size (24 clips of 24 s,
 ``rdkit_dance.synth.make_corpus``, a few seconds); without ``--tokenizer`` the bundled tiny tokenizer
@@ -113,6 +118,68 @@ def _figures(folder: Path) -> int:
     return 0
 
 
+# The regimes of --alpha-study: InterpolatorConfig overrides of the tiny bottom model.
+STUDY_REGIMES = {"tiny preset (800 steps)": {},
+                 "short run (200 steps)": {"steps": 200},
+                 "small net (1 layer, 32 ch)": {"n_layer": 1, "n_embd": 32}}
+STUDY_KEYS = ("near_ends", "after_start", "before_end", "middle", "interior")
+
+
+def _alpha_study(args: argparse.Namespace, data: Path, tok_dir: Path, work: Path) -> dict:
+    """Bottom-level held-out greedy accuracy for each regime x alpha x seed (one level only,
+    so the comparison costs half the time; the top model does not change the bottom one's
+    training, which reads the true top codes)."""
+    import numpy as np
+
+    from rdkit_dance.interpolator import InterpolatorConfig, code_corpus, train_on_codes
+    from rdkit_dance.style import StyleEncoder, train_style
+    from rdkit_dance.vqvae import Tokenizer
+    seeds = args.seeds or [args.seed]
+    style = train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False,
+                        progress=False, steps=args.steps)
+    tok = Tokenizer.load(tok_dir)
+    clips = code_corpus(data, tok, style)
+    rows: dict = {}
+    for regime, over in STUDY_REGIMES.items():
+        if args.steps:  # a quick check of the script, not a measurement
+            over = {**over, "steps": args.steps}
+        for a in args.alphas:
+            for seed in seeds:
+                cfg = InterpolatorConfig.preset("tiny", level="bottom", codebook_size=tok.k_bottom,
+                                                top_codebook_size=tok.k_top, style_dim=style.dim,
+                                                alpha=a, **over)
+                t = time.perf_counter()
+                _, _, m = train_on_codes(clips, work / "study" / f"{regime[:5]}_{a:g}_{seed}",
+                                         None, cfg, seed=seed, resume=False, progress=False,
+                                         checkpoint_every=10 ** 9)
+                if not m["bottom"].get("n_spans"):
+                    raise SystemExit(f"{data}: no held-out bottom spans (no test clips?)")
+                g = m["bottom"]["greedy"]
+                rows.setdefault(regime, {}).setdefault(f"{a:g}", []).append(
+                    {"seed": seed, **{k: g[k] for k in STUDY_KEYS},
+                     "seconds": round(time.perf_counter() - t, 1)})
+                print(f"  {regime:<27} alpha={a:<4g} seed {seed}: " +
+                      " ".join(f"{k} {g[k]:.3f}" for k in STUDY_KEYS), flush=True)
+    print(f"\nbottom greedy accuracy on held-out one-beat spans ({m['bottom']['n_spans']} spans), "
+          f"mean over seeds {seeds}")
+    print(f"{'regime':<27} {'alpha':>5}  " + "  ".join(f"{k:>11}" for k in STUDY_KEYS))
+    for regime, by_a in rows.items():
+        for a, rs in by_a.items():
+            print(f"{regime:<27} {a:>5}  " + "  ".join(
+                f"{np.mean([r[k] for r in rs]):11.3f}" for k in STUDY_KEYS))
+        ref = by_a.get("0")
+        for a, rs in by_a.items():
+            if a == "0" or ref is None:
+                continue
+            for k in ("near_ends", "before_end", "interior"):
+                d = np.array([r[k] for r in rs]) - np.array([r[k] for r in ref])
+                print(f"{'':<27} alpha {a} - alpha 0, {k:<10}: mean {d.mean():+.3f} "
+                      f"(min {d.min():+.3f}, max {d.max():+.3f}), higher in {int((d > 0).sum())} "
+                      f"of {len(d)} seeds")
+    return {"seeds": seeds, "alphas": list(args.alphas), "n_spans": m["bottom"]["n_spans"],
+            "regimes": {k: v for k, v in STUDY_REGIMES.items()}, "rows": rows}
+
+
 def _row(name: str, m: dict) -> str:
     def f(x):
         return "  n/a" if x is None else f"{x:5.3f}"
@@ -137,6 +204,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
     p.add_argument("--steps", type=int, default=None,
                    help="steps per level instead of the preset's (for a quick check)")
+    p.add_argument("--alpha-study", action="store_true",
+                   help="only the alpha comparison of the bottom model in three regimes")
+    p.add_argument("--alphas", type=float, nargs="+", default=[0.0, 2.0],
+                   help="alphas of --alpha-study (0 is the reference)")
     p.add_argument("--json", help="write all figures here")
     p.add_argument("--figures", help="write the mask and f(x) pictures of docs/interpolator.md "
                                      "to this folder and exit")
@@ -155,6 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     tok_dir, tok_seconds = _tokenizer(args, data, work)
     print(f"corpus {data}; tokenizer {tok_dir}" +
           (f" (trained here in {tok_seconds:.0f} s, not counted)" if tok_seconds else ""))
+    if args.alpha_study:
+        study = _alpha_study(args, data, tok_dir, work)
+        if args.json:
+            Path(args.json).write_text(json.dumps({"threads": args.threads, **study}, indent=1))
+        return 0
 
     t = time.perf_counter()
     train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False, progress=False,

@@ -1094,12 +1094,14 @@ class _SpanLoss(nn.Module):
 
 def _position_groups(n: np.ndarray, L: int) -> dict[str, np.ndarray]:
     """Masks (S, L) of the positions accuracy is reported on: interior codes (the ones the
-    network decides; the ends are forced), split into next-to-an-endpoint and middle."""
+    network decides; the ends are forced), split into next-to-an-endpoint and middle; the
+    next-to-an-endpoint ones also into right after p_start and right before p_end."""
     pos = np.arange(L)[None]
     interior = (pos >= 1) & (pos <= n[:, None] - 2)
     dist = np.minimum(pos, n[:, None] - 1 - pos)
     return {"interior": interior, "near_ends": interior & (dist == 1),
-            "middle": interior & (dist >= 2)}
+            "middle": interior & (dist >= 2),
+            "after_start": interior & (pos == 1), "before_end": interior & (pos == n[:, None] - 2)}
 
 
 def _accuracies(pred: np.ndarray, true: np.ndarray, n: np.ndarray) -> dict[str, float | None]:
@@ -1152,8 +1154,13 @@ def evaluate_spans(model: PoseInterpolator, src: _SpanBatchSource, batch_size: i
 
 
 
+# Batches of a level are drawn from a generator seeded by (seed, stage id, step).
+_STAGE_ID = {"top": 0, "bottom": 1}
+
+
 def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
-                   top_config: InterpolatorConfig, bottom_config: InterpolatorConfig,
+                   top_config: InterpolatorConfig | None,
+                   bottom_config: InterpolatorConfig | None,
                    seed: int = 0, strides: Sequence[int] = (1, 2), resume: bool = True,
                    progress: bool = True, checkpoint_every: int = 200,
                    extra_metrics: dict | None = None, callback: Any = None
@@ -1169,8 +1176,10 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
     ----------
     clips : sequence of CodedClip
         ``split == 'test'`` clips are held out for the metrics.
-    top_config, bottom_config : InterpolatorConfig
-        Levels ``'top'`` and ``'bottom'``.
+    top_config, bottom_config : InterpolatorConfig or None
+        Levels ``'top'`` and ``'bottom'``. One of them may be None to train the other level
+        alone (the loss studies of ``benchmarks/bench_interpolator.py``); its model is then
+        returned as None and not saved.
     seed : int
         Same seed, same data -> same models (on CPU).
     strides : sequence of int
@@ -1183,15 +1192,18 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
 
     Returns
     -------
-    top_model, bottom_model : PoseInterpolator
-        On the CPU, in eval mode.
+    top_model, bottom_model : PoseInterpolator or None
+        On the CPU, in eval mode (None for a level that was not trained).
     metrics : dict
         Also in ``metrics.json``: per level ``teacher_forced`` / ``greedy`` / ``copy_endpoint``
         held-out accuracy on ``interior`` codes, split into ``near_ends`` (next to a key) and
         ``middle``; ``train_seconds``; loss ``history``.
     """
     from .train import Stage, distributed_context, fit
-    if top_config.level != "top" or bottom_config.level != "bottom":
+    if top_config is None and bottom_config is None:
+        raise InterpolatorError("train_on_codes needs top_config, bottom_config or both")
+    if (top_config is not None and top_config.level != "top") or \
+            (bottom_config is not None and bottom_config.level != "bottom"):
         raise InterpolatorError("top_config/bottom_config must have levels 'top'/'bottom'")
     strides = tuple(int(s) for s in strides)
     if not strides or min(strides) < 1:
@@ -1199,7 +1211,8 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
     out_dir = Path(out_dir)
     train = [c for c in clips if c.split != "test"]
     test = [c for c in clips if c.split == "test"]
-    cfgs = {"top": top_config, "bottom": bottom_config}
+    cfgs = {lv: c for lv, c in (("top", top_config), ("bottom", bottom_config)) if c is not None}
+    first = next(iter(cfgs.values()))
     sources = {lv: _SpanBatchSource.build(train, lv, strides, c.max_span, c.style_dim)
                for lv, c in cfgs.items()}
     for lv, src in sources.items():
@@ -1209,9 +1222,9 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
     torch.manual_seed(seed)
     models = nn.ModuleDict({lv: PoseInterpolator(c) for lv, c in cfgs.items()})
     stages = [Stage(name=lv, steps=cfgs[lv].steps, module=_SpanLoss(models[lv]),
-                    batch=sources[lv].batcher(cfgs[lv], seed, i), lr=cfgs[lv].lr,
+                    batch=sources[lv].batcher(cfgs[lv], seed, _STAGE_ID[lv]), lr=cfgs[lv].lr,
                     weight_decay=0.0, grad_clip=1.0)
-              for i, lv in enumerate(cfgs)]
+              for lv in cfgs]
     run_config = {lv: dataclasses.asdict(c) for lv, c in cfgs.items()}
     run_config.update(strides=list(strides), n_spans={lv: len(s) for lv, s in sources.items()})
     result = fit(models, stages, out_dir, kind="interpolator", config=run_config, seed=seed,
@@ -1220,9 +1233,9 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
     models.cpu().eval()
     rank, _, _ = distributed_context()
     metrics: dict[str, Any] = {"seed": seed, "steps": {lv: c.steps for lv, c in cfgs.items()},
-                               "strides": list(strides), "alpha": bottom_config.alpha,
-                               "attention": bottom_config.attention,
-                               "use_style": bottom_config.use_style,
+                               "strides": list(strides), "alpha": first.alpha,
+                               "attention": first.attention,
+                               "use_style": first.use_style,
                                "n_train_spans": run_config["n_spans"],
                                "train_seconds": round(result.seconds, 2)}
     metrics.update(extra_metrics or {})
@@ -1237,7 +1250,8 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
         tmp = out_dir / (METRICS_FILE + ".tmp")
         tmp.write_text(json.dumps(metrics, indent=1))
         tmp.replace(out_dir / METRICS_FILE)
-    return models["top"], models["bottom"], metrics
+    return (models["top"] if "top" in cfgs else None,
+            models["bottom"] if "bottom" in cfgs else None, metrics)
 
 
 def clip_beat_frames(clip: Any, dance: Any, fps: float = 60.0) -> np.ndarray:

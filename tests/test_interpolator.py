@@ -371,7 +371,8 @@ def test_train_save_load_and_exact_resume(tmp_path):
     saved = json.loads((tmp_path / "a" / "metrics.json").read_text())
     for lv in ("top", "bottom"):
         for k in ("teacher_forced", "greedy", "copy_endpoint"):
-            assert set(saved[lv][k]) == {"interior", "near_ends", "middle"}
+            assert set(saved[lv][k]) == {"interior", "near_ends", "middle",
+                                         "after_start", "before_end"}
     assert saved["train_seconds"] > 0 and saved["bottom"]["n_spans"] > 0
     # Interrupted at global step 8 (top stage done, 2 bottom steps; the last checkpoint is the
     # end of the top stage) and resumed: bitwise the same weights as the unbroken run.
@@ -440,3 +441,33 @@ def test_train_commands_end_to_end_on_a_corpus(tmp_path):
     top, bottom = interpolate_dance(top_m, bot_m, beats[:4], [(0, 0), (1, 1), (2, 2), (3, 3)],
                                     300, style.style_for_genre(clip.genre))
     assert top.shape == (19,) and bottom.shape == (75,)
+
+
+def test_accuracy_position_groups():
+    """Which codes each reported accuracy counts: interior = all but the two forced keys;
+    near_ends = right after p_start or right before p_end; the rest is the middle."""
+    from rdkit_dance.interpolator import _position_groups
+    g = {k: v.astype(int).tolist() for k, v in _position_groups(np.array([2, 3, 6]), 6).items()}
+    assert g["interior"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 1, 1, 1, 0]]
+    assert g["near_ends"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 0, 0, 1, 0]]
+    assert g["middle"] == [[0] * 6, [0] * 6, [0, 0, 1, 1, 0, 0]]
+    assert g["after_start"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0]]
+    assert g["before_end"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 1, 0]]
+
+
+def test_train_one_level_only(tmp_path):
+    """The loss studies train the bottom model alone: no top.pt, same seed -> same weights;
+    neither level given, or a config of the wrong level -> a clear error."""
+    clips = _coded_clips()
+    bc = small("bottom", steps=5)
+    top, bottom, m = train_on_codes(clips, tmp_path / "b", None, bc, progress=False)
+    assert top is None and isinstance(bottom, PoseInterpolator)
+    assert (tmp_path / "b" / "bottom.pt").is_file() and not (tmp_path / "b" / "top.pt").exists()
+    assert "top" not in m and m["bottom"]["n_spans"] > 0
+    again = train_on_codes(clips, tmp_path / "c", None, bc, progress=False, resume=False)[1]
+    for v, w in zip(bottom.state_dict().values(), again.state_dict().values()):
+        assert torch.equal(v, w)
+    with pytest.raises(InterpolatorError, match="needs top_config, bottom_config or both"):
+        train_on_codes(clips, tmp_path / "d", None, None, progress=False)
+    with pytest.raises(InterpolatorError, match="levels"):
+        train_on_codes(clips, tmp_path / "e", bc, None, progress=False)
