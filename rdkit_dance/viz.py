@@ -380,7 +380,10 @@ def mean_joint_speed(joints: Any, fps: float = FPS, sigma: float = 5.0) -> np.nd
 
     As in the Beat Align Score reference code (AIST++ API / Bailando ``calc_db``):
     ``speed[t] = mean_j |p_j[t+1] - p_j[t]|`` (times ``fps`` for m/s), smoothed with a
-    gaussian of ``sigma`` frames (SPEC section 6: sigma = 5).
+    gaussian of ``sigma`` frames (SPEC section 6: sigma = 5). This is the curve of
+    :func:`rdkit_dance.metrics.motion_beats` (the metric's reference transcription) in m/s and
+    at the dance's own frame rate, for drawing; at 60 fps the two give the same minima
+    (``tests/test_viz.py``).
 
     Parameters
     ----------

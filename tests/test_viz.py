@@ -176,3 +176,14 @@ def test_floor_line_sits_under_the_feet():
         assert len(floor) == 1
         assert floor[0].get_ydata()[0] == pytest.approx(floor_y)
         assert ax.get_ylim()[0] < floor_y
+
+
+def test_plotted_motion_beats_are_the_metric_motion_beats():
+    """The speed curve the lessons draw is the one the Beat Align Score uses (metrics is the
+    reference transcription): the same minima on a real-looking 60 fps dance."""
+    from rdkit_dance.metrics import motion_beats
+    from rdkit_dance.synth import synth_dance
+    d, _ = synth_dance("house", np.arange(1, 10) * 0.5, 300, seed=3)
+    ours = viz.speed_minima(viz.mean_joint_speed(d.joints, fps=60, sigma=5))
+    np.testing.assert_array_equal(ours, motion_beats(d.joints, fps=60, smooth=5))
+    assert len(ours) > 3
