@@ -67,7 +67,8 @@ def _throughput(folder: Path, data: Path, tok_dir: Path, repeats: int) -> dict:
     """Codes/s decoding every held-out bottom span: one padded batch vs one span at a time."""
     import numpy as np
 
-    from rdkit_dance.interpolator import code_corpus, decode_spans, load_interpolators, spans_from_codes
+    from rdkit_dance.interpolator import decode_spans, load_interpolators
+    from rdkit_dance.interpolator_train import code_corpus, spans_from_codes
     from rdkit_dance.style import StyleEncoder
     from rdkit_dance.vqvae import Tokenizer
     _, bottom = load_interpolators(folder)
@@ -131,7 +132,8 @@ def _alpha_study(args: argparse.Namespace, data: Path, tok_dir: Path, work: Path
     training, which reads the true top codes)."""
     import numpy as np
 
-    from rdkit_dance.interpolator import InterpolatorConfig, code_corpus, train_on_codes
+    from rdkit_dance.interpolator import InterpolatorConfig
+    from rdkit_dance.interpolator_train import code_corpus, train_on_codes
     from rdkit_dance.style import StyleEncoder, train_style
     from rdkit_dance.vqvae import Tokenizer
     seeds = args.seeds or [args.seed]
@@ -217,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from rdkit_dance.interpolator import train_interpolator
+    from rdkit_dance.interpolator_train import train_interpolator
     from rdkit_dance.style import train_style
     torch.set_num_threads(args.threads)
     work = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_interp_"))

@@ -411,7 +411,7 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     from . import __version__
     from .datasets import load_corpus
     from .graph import build_graph_from_corpus
-    from .interpolator import train_interpolator
+    from .interpolator_train import train_interpolator
     from .train import train_tokenizer
     from .vqvae import Tokenizer
 

@@ -221,7 +221,7 @@ class _Trainer:
         return self.full() / "interpolator" / "style"
 
     def _interpolators(self, key: str, folder: Path, tokenizer_dir: Path, **overrides: Any) -> dict:
-        from .interpolator import train_interpolator
+        from .interpolator_train import train_interpolator
         b = self.budget
         t = time.perf_counter()
         style = {} if overrides.get("use_style", True) is False else {"style_dir": self.style_dir}

@@ -32,7 +32,7 @@ __all__ = ["Stage", "TrainResult", "fit", "train_tokenizer", "tokenizer_stages",
            "register_cli", "TrainInterrupted"]
 
 #: Modules whose ``register_train_cli(train_subparsers)`` add ``train <model>`` commands.
-_TRAINABLE = ["rdkit_dance.vqvae", "rdkit_dance.style", "rdkit_dance.interpolator",
+_TRAINABLE = ["rdkit_dance.vqvae", "rdkit_dance.style", "rdkit_dance.interpolator_train",
               "rdkit_dance.pipeline"]
 
 STATE_FILE = "train_state.pt"

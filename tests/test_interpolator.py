@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from rdkit_dance.checkpoint import CheckpointError
-from rdkit_dance.interpolator import (CodedClip, InterpolatorConfig, InterpolatorError,
-                                      PoseInterpolator, decode_spans, end_weight,
-                                      interpolate_dance, joint_attention_mask,
-                                      load_interpolators, plan_top_keys, span_loss,
-                                      spans_from_codes, train_on_codes)
+from rdkit_dance.interpolator import (InterpolatorConfig, InterpolatorError, PoseInterpolator,
+                                      decode_spans, end_weight, interpolate_dance,
+                                      joint_attention_mask, load_interpolators, plan_top_keys,
+                                      span_loss)
+from rdkit_dance.interpolator_train import CodedClip, spans_from_codes, train_on_codes
 
 torch.set_num_threads(1)
 
@@ -413,7 +413,8 @@ def test_train_commands_end_to_end_on_a_corpus(tmp_path):
 
     from rdkit_dance import train
     from rdkit_dance.datasets import load_corpus
-    from rdkit_dance.interpolator import clip_beat_frames, load_interpolators
+    from rdkit_dance.interpolator import load_interpolators
+    from rdkit_dance.interpolator_train import clip_beat_frames
     from rdkit_dance.style import StyleEncoder
     from rdkit_dance.synth import make_corpus
     from rdkit_dance.vqvae import Tokenizer
@@ -446,7 +447,7 @@ def test_train_commands_end_to_end_on_a_corpus(tmp_path):
 def test_accuracy_position_groups():
     """Which codes each reported accuracy counts: interior = all but the two forced keys;
     near_ends = right after p_start or right before p_end; the rest is the middle."""
-    from rdkit_dance.interpolator import _position_groups
+    from rdkit_dance.interpolator_train import _position_groups
     g = {k: v.astype(int).tolist() for k, v in _position_groups(np.array([2, 3, 6]), 6).items()}
     assert g["interior"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 1, 1, 1, 0]]
     assert g["near_ends"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 0, 0, 1, 0]]
