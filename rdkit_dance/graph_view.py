@@ -23,7 +23,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .graph import GraphError, KeyMotion, TransitionGraph, _majority, walk
+from .graph import GraphError, KeyMotion, TransitionGraph, walk
+from .graph.core import _majority
 from .skeleton import PARENTS
 
 __all__ = ["pose_segments", "draw_pose", "draw_graph", "draw_walk_strip", "draw_recovery",
@@ -102,7 +103,7 @@ def tokenizer_thumbnails(tokenizer: Any) -> Thumbnails:
 def source_thumbnails(graph: TransitionGraph, corpus: Any) -> Thumbnails:
     """Thumbnails from the data: the pose at the first frame where the key motion occurs in
     a training dance of ``corpus`` (a Corpus or folder). Dances are loaded on first use."""
-    from .graph import _as_corpus
+    from .graph.corpus import _as_corpus
     corpus = _as_corpus(corpus)
     dances: dict = {}
 

@@ -1,0 +1,38 @@
+"""The key-motion transition graph: built from the beats, walked to make new key motions.
+
+Paper section 2.2 (SPEC section 4). For every training dance, its music is beat-tracked and
+each beat frame ``f`` (60 fps) gives a *key motion*::
+
+    key motion = (top_codes[f // 16], bottom_codes[f // 4])
+
+(clamped at the clip's end). Nodes of a directed graph are key motions; an edge a -> b means b
+followed a at the next beat of some dance, with ``weight`` = how often and ``prob`` =
+weight / out-weight of a. Generation random-walks this graph, one key motion per beat of the
+new music. Beyond the paper's plain walk (SPEC section 4): a seed, temperature, genre-restricted
+walks, no immediate repeats, dead ends that restart or jump to the nearest node in code space,
+and key motions pinned to chosen beats.
+
+The core works on plain arrays (:func:`build_graph`); :func:`build_graph_from_corpus` pulls the
+arrays from a corpus folder and a tokenizer. :func:`recovery` is the teaching check on the
+sample corpus, whose choreography came from a known key-pose Markov chain.
+
+The package: :mod:`.core` (key motions, the graph, :func:`build_graph`), :mod:`.random_walk`
+(:func:`walk`, code-space vectors for dead ends) and :mod:`.corpus` (corpus folders, the
+recovery check, ``rdkit-dance graph``); everything public is importable from
+``rdkit_dance.graph``. Only numpy and networkx are imported at module level (scipy inside
+functions).
+"""
+from .core import (BOTTOM_RATE, FORMAT, TOP_RATE, ClipCodes, GraphError, KeyMotion,
+                   TransitionGraph, build_graph, key_motions_at)
+from .corpus import (build_graph_from_corpus, clip_codes_from_corpus, load_generator_graph,
+                     oracle_codes, recovery, recovery_from_arrays, register_cli,
+                     true_beat_frames, true_key_poses)
+from .random_walk import Step, Walk, codebook_vectors, tokenizer_code_vectors, walk
+
+__all__ = [
+    "KeyMotion", "ClipCodes", "GraphError", "TransitionGraph", "Walk", "Step",
+    "key_motions_at", "build_graph", "build_graph_from_corpus", "clip_codes_from_corpus",
+    "oracle_codes", "walk", "codebook_vectors", "tokenizer_code_vectors", "recovery",
+    "recovery_from_arrays", "load_generator_graph", "true_beat_frames", "true_key_poses",
+    "TOP_RATE", "BOTTOM_RATE", "FORMAT", "register_cli",
+]
