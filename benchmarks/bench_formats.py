@@ -31,7 +31,8 @@ import numpy as np
 
 from rdkit_dance import Dance
 from rdkit_dance.aist import load_aist_pkl
-from rdkit_dance.bvh import (_fit_offsets, positions_to_rotations, read_bvh, write_bvh)
+from rdkit_dance.bvh import positions_to_rotations, read_bvh, write_bvh
+from rdkit_dance.bvh.write import _fit_offsets
 from rdkit_dance.skeleton import (JOINT_NAMES, PARENTS, bone_lengths, forward_kinematics,
                                   matrix_to_axis_angle)
 

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from rdkit_dance import Dance, FormatError, load_dance
-from rdkit_dance.bvh import (_fit_offsets, bvh_forward_kinematics, euler_to_matrix,
-                             figure_size, matrix_to_euler, parse_bvh, positions_to_rotations,
-                             read_bvh, write_bvh)
+from rdkit_dance.bvh import (bvh_forward_kinematics, euler_to_matrix, figure_size,
+                             matrix_to_euler, parse_bvh, positions_to_rotations, read_bvh,
+                             write_bvh)
+from rdkit_dance.bvh.write import _fit_offsets
 from rdkit_dance.skeleton import (JOINT_NAMES, PARENTS, axis_angle_to_matrix, bone_lengths,
                                   forward_kinematics, matrix_to_axis_angle)
 
