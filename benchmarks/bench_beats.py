@@ -99,14 +99,20 @@ def print_grid(rows: list[dict], cfg: BeatConfig | str) -> dict:
 
 
 _CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
+def peak_mb():
+    # VmHWM: this process's own peak resident memory. ru_maxrss would carry over the peak of
+    # the parent that started us (Linux keeps it across fork and exec).
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
 import numpy as np
 t0 = time.perf_counter()
 from rdkit_dance.audio import load_music
 m = load_music(sys.argv[1], keep_audio=float(sys.argv[2]))
 dt = time.perf_counter() - t0
 np.save(sys.argv[3], m.beat_times)
-rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # KiB on Linux -> MiB
+rss = peak_mb()
 print(json.dumps(dict(seconds=dt, peak_rss_mb=rss,
                       duration=m.duration, beats=m.n_beats, tempo=m.tempo,
                       kept_audio=m.y is not None, onset_values=len(m.onset_env))))

@@ -134,7 +134,7 @@ def _alpha_study(args: argparse.Namespace, data: Path, tok_dir: Path, work: Path
 
     from rdkit_dance.interpolator import InterpolatorConfig
     from rdkit_dance.interpolator_train import code_corpus, train_on_codes
-    from rdkit_dance.style import StyleEncoder, train_style
+    from rdkit_dance.style import train_style
     from rdkit_dance.vqvae import Tokenizer
     seeds = args.seeds or [args.seed]
     style = train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False,
@@ -179,7 +179,7 @@ def _alpha_study(args: argparse.Namespace, data: Path, tok_dir: Path, work: Path
                       f"(min {d.min():+.3f}, max {d.max():+.3f}), higher in {int((d > 0).sum())} "
                       f"of {len(d)} seeds")
     return {"seeds": seeds, "alphas": list(args.alphas), "n_spans": m["bottom"]["n_spans"],
-            "regimes": {k: v for k, v in STUDY_REGIMES.items()}, "rows": rows}
+            "regimes": dict(STUDY_REGIMES), "rows": rows}
 
 
 def _row(name: str, m: dict) -> str:

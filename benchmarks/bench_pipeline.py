@@ -20,13 +20,19 @@ import time
 from pathlib import Path
 
 CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
+def peak_mb():
+    # VmHWM: this process's own peak resident memory. ru_maxrss would carry over the peak of
+    # the parent that started us (Linux keeps it across fork and exec).
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
 import torch
 torch.set_num_threads(int(sys.argv[3]))
 from rdkit_dance.pipeline import generate, load_bundle
 bundle = load_bundle(None if sys.argv[2] == "-" else sys.argv[2])
 generate(sys.argv[4], seed=0, bundle=bundle)            # warm-up: numba compile, lazy imports
-rss_warm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+rss_warm = peak_mb()
 best = None
 for _ in range(int(sys.argv[5])):                        # best of N: timing noise is one-sided
     t = time.perf_counter()
@@ -37,7 +43,7 @@ for _ in range(int(sys.argv[5])):                        # best of N: timing noi
 wall, timings = best
 print(json.dumps({"duration": d.duration, "timings": timings, "wall": wall,
                   "beats": len(d.beat_frames),
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "peak_rss_mb": peak_mb(),
                   "rss_after_warmup_mb": rss_warm}))
 """
 

@@ -511,7 +511,6 @@ class DanceScene:
         self.size = _check_size(size)
         self.view = view
         _view_vectors(view)  # validate early
-        _choose_gl_window()
         if plotter is None:
             check_rendering()
         import pyvista as pv

@@ -543,18 +543,15 @@ def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: s
     # output in temporaries, ~35 MB for such a block at hop 256.
     block = int(round(cfg.tempo_block * fps_env))
     tempo, block_tempos = _tempo_blocks(env, sr, cfg, block)
-    if local:
-        # One tempo per block, each frame taking its block's (librosa's tracker accepts a
-        # tempo per frame).
-        bpm = np.repeat(np.asarray(block_tempos), block)[: len(env)]
-    else:
-        bpm = np.full(len(env), tempo)
     # Zeros either side (2 s) keep the tracker's edge effects off the music: without them
     # its local score is cut off at the ends and it pulled the last beat ~0.1 s early on
     # short clips. Beats that land in the padding are dropped.
     pad = int(round(2.0 * sr / cfg.hop_length))
     padded = np.concatenate([np.zeros(pad, env.dtype), env, np.zeros(pad, env.dtype)])
-    bpm = np.pad(bpm, pad, mode="edge")
+    if local:
+        # One tempo per block, each frame taking its block's (librosa's tracker accepts a
+        # tempo per frame).
+        bpm = np.pad(np.repeat(np.asarray(block_tempos), block)[: len(env)], pad, mode="edge")
     _, frames = librosa.beat.beat_track(onset_envelope=padded, sr=sr,
                                         hop_length=cfg.hop_length,
                                         bpm=bpm if local else float(tempo),
@@ -565,9 +562,9 @@ def _track(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: s
         return none(f"the tracker found {len(frames)} beat in {duration:.2f} s")
     beats = times[frames]
     # Report the tempo of the beats found: the tempogram grid is coarse (lags are whole
-    # frames: about 2 % steps near 160 BPM). Single intervals are whole frames too, so
-    # take the mean of the intervals within 10 % of the median (skipping gaps and
-    # doubled beats), which averages the rounding out.
+    # frames: about 3 % steps near 160 BPM, where a beat is 32 frames at hop 256). Single
+    # intervals are whole frames too, so take the mean of the intervals within 10 % of the
+    # median (skipping gaps and doubled beats), which averages the rounding out.
     d = np.diff(beats)
     med = float(np.median(d))
     tempo = float(60.0 / np.mean(d[np.abs(d - med) <= 0.1 * med]))

@@ -88,21 +88,6 @@ def _as_bundle(bundle: Any) -> Any:
     return bundle if isinstance(bundle, Bundle) else load_bundle(bundle)
 
 
-def _style_for(bundle: Any, genre: str | None, nodes: Sequence[tuple[int, int]]) -> tuple[Any, Any]:
-    """Style vector and its genre as :func:`pipeline.generate` picks them: the genre's mean
-    style, or (no genre) the genre the key motions were seen in most."""
-    if bundle.style is None or not bundle.top_model.config.use_style:
-        return None, genre
-    g = genre
-    if g is None:
-        counts: dict[str, int] = {}
-        for node in nodes:
-            for name, c in bundle.graph.g.nodes[node].get("genres", {}).items():
-                counts[name] = counts.get(name, 0) + c
-        g = max(sorted(counts), key=counts.get) if counts else bundle.style.genres[0]
-    return bundle.style.style_for_genre(g), g
-
-
 def _finish(joints: np.ndarray, rigid: bool) -> np.ndarray:
     """Stage 4 of :func:`pipeline.generate` after decoding: rigid SMPL-24 bones (optional),
     then feet on the floor, so every row of a table gets the same post-processing."""
@@ -134,8 +119,7 @@ def key_pose(tokenizer: Any, key_motion: tuple[int, int]) -> np.ndarray:
         Root-relative joints, metres (root at the origin).
     """
     top, bottom = int(key_motion[0]), int(key_motion[1])
-    frames = tokenizer.decode_code("bottom", bottom,
-                                   context=top if tokenizer.levels == 2 else None)
+    frames = tokenizer.decode_code("bottom", bottom, context=top)  # ignored by 1 level
     return np.asarray(frames[len(frames) // 2], dtype=np.float32)
 
 
@@ -221,7 +205,8 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
                       interp_temperature: float = 0.0, no_repeat: bool = True,
                       max_duration: float | None = None, rigid: bool = True) -> Dance:
     """Baseline (b): key motions drawn uniformly from the graph's nodes (no transitions),
-    then the trained interpolators and decoder exactly as :func:`generate` uses them.
+    then :func:`generate` with every beat pinned to them (the same interpolators, decoder
+    and post-processing).
 
     Parameters
     ----------
@@ -242,11 +227,10 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
     -------
     Dance
     """
-    from .interpolator import interpolate_dance
-    from .pipeline import decode_codes
+    from .pipeline import generate
     bundle = _as_bundle(bundle)
     m = _music(music, max_duration)
-    n_frames, frames = _beats_and_frames(m)
+    _, frames = _beats_and_frames(m)
     nodes = bundle.graph.nodes_in(genre)
     rng = np.random.default_rng(seed)
     idx = [int(rng.integers(len(nodes)))]
@@ -257,14 +241,12 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
         else:
             idx.append(int(rng.integers(len(nodes))))
     keys = [nodes[i] for i in idx]
-    style, style_genre = _style_for(bundle, genre, keys)
-    torch.manual_seed(seed)
-    top, bottom = interpolate_dance(bundle.top_model, bundle.bottom_model, frames, keys,
-                                    n_frames, style=style, temperature=interp_temperature,
-                                    seed=seed if interp_temperature > 0 else None)
-    joints = _finish(decode_codes(bundle.tokenizer, top, bottom, n_frames), rigid)
-    return _dance(joints, m, frames, genre or style_genre, seed, "random_keys", top, bottom,
-                  key_motions=[list(k) for k in keys])
+    # Every beat pinned: generate's walk has nothing left to choose, the rest is generate's.
+    d = generate(m, genre=genre, seed=seed, pinned=dict(enumerate(keys)), bundle=bundle,
+                 no_repeat=no_repeat, interp_temperature=interp_temperature, rigid=rigid)
+    return d.replace(name=f"{Path(m.path).stem if m.path else 'generated'}_random_keys",
+                     meta={"baseline": "random_keys", "tempo": float(m.tempo),
+                           "key_motions": [list(k) for k in keys]})
 
 
 # -- (c) autoregressive transformer over codes -------------------------------------------------

@@ -53,15 +53,13 @@ from torch import nn
 from torch.nn import functional as F
 
 from .checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
+from .vqvae import BOTTOM_RATE, TOP_RATE  # motion frames per code (SPEC 3: 3.75 / 15 Hz)
 
 __all__ = ["InterpolatorConfig", "PoseInterpolator", "InterpolatorError", "end_weight",
            "span_loss", "joint_attention_mask", "decode_spans", "plan_top_keys",
            "interpolate_dance", "load_interpolators", "KVCache", "plot_attention_mask",
            "plot_end_weight", "TOP_RATE", "BOTTOM_RATE"]
 
-#: Motion frames per top code and per bottom code at 60 fps (SPEC 3: 3.75 Hz and 15 Hz).
-TOP_RATE = 16
-BOTTOM_RATE = 4
 #: Bottom codes per top code.
 RATIO = TOP_RATE // BOTTOM_RATE
 

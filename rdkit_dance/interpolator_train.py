@@ -264,7 +264,7 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
                    seed: int = 0, strides: Sequence[int] = (1, 2), resume: bool = True,
                    progress: bool = True, checkpoint_every: int = 200,
                    extra_metrics: dict | None = None, callback: Any = None
-                   ) -> tuple[PoseInterpolator, PoseInterpolator, dict]:
+                   ) -> tuple[PoseInterpolator | None, PoseInterpolator | None, dict]:
     """Train the top and bottom interpolators on coded clips (the part that needs no tokenizer).
 
     Two stages of :func:`rdkit_dance.train.fit` (progress bar, atomic resumable
@@ -312,7 +312,7 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
     train = [c for c in clips if c.split != "test"]
     test = [c for c in clips if c.split == "test"]
     cfgs = {lv: c for lv, c in (("top", top_config), ("bottom", bottom_config)) if c is not None}
-    first = next(iter(cfgs.values()))
+    ref = cfgs.get("bottom", top_config)     # the ablation settings metrics.json reports
     sources = {lv: _SpanBatchSource.build(train, lv, strides, c.max_span, c.style_dim)
                for lv, c in cfgs.items()}
     for lv, src in sources.items():
@@ -333,9 +333,9 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
     models.cpu().eval()
     rank, _, _ = distributed_context()
     metrics: dict[str, Any] = {"seed": seed, "steps": {lv: c.steps for lv, c in cfgs.items()},
-                               "strides": list(strides), "alpha": first.alpha,
-                               "attention": first.attention,
-                               "use_style": first.use_style,
+                               "strides": list(strides), "alpha": ref.alpha,
+                               "attention": ref.attention,
+                               "use_style": ref.use_style,
                                "n_train_spans": run_config["n_spans"],
                                "train_seconds": round(result.seconds, 2)}
     metrics.update(extra_metrics or {})

@@ -211,7 +211,7 @@ def rigid_bones(joints: np.ndarray) -> np.ndarray:
     -------
     np.ndarray [shape=(T, 24, 3)], float32
     """
-    from .skeleton import OFFSETS, PARENTS, children
+    from .skeleton import OFFSETS, PARENTS, children, kabsch_rotations
     q = np.asarray(joints, dtype=np.float64)
     out = np.empty_like(q)
     out[:, 0] = q[:, 0]
@@ -227,14 +227,7 @@ def rigid_bones(joints: np.ndarray) -> np.ndarray:
             out[:, k] = out[:, p] + np.linalg.norm(OFFSETS[k]) * unit
         else:
             A = OFFSETS[kids]                                  # (n, 3) rest offsets
-            B = q[:, kids] - q[:, p][:, None]                  # (T, n, 3) observed
-            H = np.einsum("ni,tnj->tij", A, B)                 # cross-covariance
-            U, _, Vt = np.linalg.svd(H)
-            sign = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
-            D = np.zeros((len(q), 3, 3))
-            D[:, 0, 0] = D[:, 1, 1] = 1.0
-            D[:, 2, 2] = sign
-            R = np.einsum("tji,tjk,tlk->til", Vt, D, U)        # R = V D U^T: maps A onto B
+            R = kabsch_rotations(A, q[:, kids] - q[:, p][:, None])   # maps A onto the observed
             out[:, kids] = out[:, p][:, None] + np.einsum("tij,nj->tni", R, A)
     return out.astype(np.float32)
 

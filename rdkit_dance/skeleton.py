@@ -18,7 +18,7 @@ import numpy as np
 __all__ = [
     "JOINT_NAMES", "PARENTS", "OFFSETS", "REST_POSITIONS", "PELVIS_REST", "NUM_JOINTS", "FPS",
     "axis_angle_to_matrix", "matrix_to_axis_angle", "forward_kinematics", "rest_pose",
-    "bone_lengths", "joint_index", "children", "LEFT_RIGHT_PAIRS",
+    "bone_lengths", "joint_index", "children", "LEFT_RIGHT_PAIRS", "kabsch_rotations",
 ]
 
 #: Canonical motion frame rate (AIST++ is 60 fps).
@@ -235,6 +235,29 @@ def forward_kinematics(poses: np.ndarray, trans: np.ndarray | None = None,
             R_world[:, k] = R_world[:, p] @ R_local[:, k]
             pos[:, k] = pos[:, p] + R_world[:, p] @ offsets[k]
     return pos
+
+
+def kabsch_rotations(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """Per frame, the rotation that best maps a set of rest vectors onto observed ones.
+
+    Kabsch's method: ``R`` minimises ``sum_i |R rest_i - obs_ti|^2`` (a proper rotation, no
+    reflection), used to turn a joint whose children moved into one rotation.
+
+    Parameters
+    ----------
+    rest : np.ndarray [shape=(n, 3)]
+    obs : np.ndarray [shape=(T, n, 3)]
+
+    Returns
+    -------
+    np.ndarray [shape=(T, 3, 3)]
+    """
+    H = np.einsum("ni,tnj->tij", rest, obs)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)))
+    D = np.broadcast_to(np.eye(3), H.shape).copy()
+    D[:, 2, 2] = d
+    return np.swapaxes(Vt, 1, 2) @ D @ np.swapaxes(U, 1, 2)
 
 
 def rest_pose() -> np.ndarray:

@@ -136,7 +136,7 @@ class Budget:
     test_fraction: float = 0.25
 
 
-#: ``full``: what docs/results.md reports; about 20-25 minutes on 2 busy CPU cores.
+#: ``full``: what docs/results.md reports; 844 s (14 min) measured on 2 busy CPU cores.
 #: ``quick``: plumbing only (tests, notebook): every row, tiny budgets, well under a minute.
 BUDGETS: dict[str, Budget] = {
     "full": Budget("full", n_clips=48, duration=12.0, tokenizer_steps=1600, style_steps=200,
@@ -409,7 +409,7 @@ def _ref_features(ref: list) -> dict:
         for level, extract in (("k", kinetic_features), ("g", geometric_features)):
             f = np.stack([extract(d, corrected=corrected) for d in ref])
             out[level + suffix] = f
-            out[level + suffix + "_keep"] = _constant_features(f)
+            out[level + suffix + "_keep"] = _varying_features(f)
     return out
 
 
@@ -417,7 +417,7 @@ def _evaluate(pred: list, beats: list, ref: list, ref_feats: dict, n_trials: int
               seed: int) -> tuple[dict, list]:
     """One row and seed: :func:`metrics.evaluate` (reference features), then FID and Dist
     without the features that are constant over the reference set (see
-    :func:`_constant_features`), and FID/Dist on the corrected features (``*_corrected``)."""
+    :func:`_varying_features`), and FID/Dist on the corrected features (``*_corrected``)."""
     from .metrics import diversity, evaluate, fid, geometric_features, kinetic_features
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -441,15 +441,16 @@ def _evaluate(pred: list, beats: list, ref: list, ref_feats: dict, n_trials: int
     return out, msgs
 
 
-def _constant_features(feats: np.ndarray) -> np.ndarray:
+def _varying_features(feats: np.ndarray) -> np.ndarray:
     """Mask of the features that vary over the reference set.
 
     A feature with the same value in every reference dance has std 0; the reference code
     divides by 1e-10 and one generated dance that differs there swamps FID and Dist (values
-    of 1e8 and more, see docs/metrics.md). On our synthetic corpus this happens for two
-    geometric features (the chest "moving along" the spine; the synthetic spine never
-    stretches). The table leaves such features out and keeps the all-feature figures in the
-    JSON as ``FID_g_all`` / ``Dist_g_all``.
+    of 1e8 and more, see docs/metrics.md). On our synthetic corpus this happens for some
+    geometric features (five in docs/results.json's ``features_left_out``: e.g. the chest
+    "moving along" the spine, which the synthetic spine never does). The table leaves such
+    features out and keeps the all-feature figures in the JSON as ``FID_g_all`` /
+    ``Dist_g_all``.
     """
     return np.asarray(feats).std(axis=0) > 1e-12
 
@@ -820,7 +821,7 @@ def register_cli(sub: Any) -> None:
                        description="Make a corpus, train every row's models, generate for the "
                                    "test music with several seeds and print FID_k, FID_g, "
                                    "Dist_k, Dist_g, BAS (with chance), PFC per row. About "
-                                   "20-25 minutes on 2 CPU cores; --quick for a plumbing check.")
+                                   "15 minutes on 2 CPU cores; --quick for a plumbing check.")
     p.add_argument("--out", default="rdkit_dance_tables", help="work folder (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="tiny budgets (under a minute)")
     p.add_argument("--clips", type=int, default=None, help="corpus size (dances)")

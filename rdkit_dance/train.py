@@ -291,7 +291,6 @@ def fit(model: Any, stages: Sequence[Stage], out_dir: str | Path, *, kind: str, 
                     save(si, step + 1, opt)
                 if callback is not None:
                     callback(gstep, {k: float(v) for k, v in zip(logs, vals.tolist())})
-            step_in_stage = 0
     except TrainInterrupted:
         pass
     finally:
@@ -312,7 +311,7 @@ class _MotionData:
     def __init__(self, clips: Sequence[Any], window: int, batch_size: int, seed: int,
                  fps: int) -> None:
         import torch
-        self.rel, self.vel, names = [], [], []
+        self.rel, self.vel = [], []
         for c in clips:
             d = c.load_dance(fps=fps)
             rel, vel, _ = d.root_relative()
@@ -320,11 +319,9 @@ class _MotionData:
                 continue
             self.rel.append(torch.as_tensor(rel.reshape(len(rel), -1), dtype=torch.float32))
             self.vel.append(torch.as_tensor(vel, dtype=torch.float32))
-            names.append(c.name)
         if not self.rel:
             raise ValueError(f"no training clip has {window} frames or more (the window "
                              f"length); use longer clips or a preset with a shorter window")
-        self.names = names
         self.window, self.batch_size, self.seed = window, batch_size, seed
         starts = np.array([len(r) - window + 1 for r in self.rel], dtype=np.float64)
         self.p = starts / starts.sum()
@@ -513,7 +510,8 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     tok.set_bottom_context(train_joints)
     metrics.update(evaluate_tokenizer(tok, eval_clips))
     usage = tok.code_usage(train_joints)
-    test_usage = tok.code_usage([c.load_dance(fps=cfg.fps).joints for c in eval_clips])
+    eval_dances = [c.load_dance(fps=cfg.fps) for c in eval_clips]
+    test_usage = tok.code_usage([d.joints for d in eval_dances if d.n_frames >= 16])
     for level in ("top", "bottom"):
         if level in usage:
             metrics[f"{level}_usage"] = usage[level]

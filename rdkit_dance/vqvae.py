@@ -48,6 +48,7 @@ from torch import nn
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .motion import Dance, MotionError, from_root_relative, validate_joints
 from .skeleton import FPS, NUM_JOINTS
+from .train import train_tokenizer  # the recipe lives with the shared loop
 
 __all__ = ["TokenizerConfig", "PRESETS", "Quantizer", "MotionVQVAE", "Tokenizer", "code_usage",
            "reconstruction_loss", "TOP_RATE", "BOTTOM_RATE", "train_tokenizer",
@@ -866,8 +867,6 @@ class Tokenizer:
             mid = rel[0, 24:40]
         else:
             ctx = int(self.model.bottom_context[int(code)]) if context is None else int(context)
-            if self.levels == 1:
-                ctx = 0
             rel, _ = self.model.decode(torch.full((1, n), ctx, device=dev),
                                        torch.full((1, 4 * n), int(code), device=dev))
             mid = rel[0, 30:34]
@@ -937,12 +936,6 @@ class Tokenizer:
 
 
 # -- training (the loop itself is rdkit_dance.train.fit) ---------------------------------------
-
-def train_tokenizer(*args: Any, **kwargs: Any) -> dict:
-    """Train a tokenizer on a corpus folder; see :func:`rdkit_dance.train.train_tokenizer`."""
-    from .train import train_tokenizer as _train
-    return _train(*args, **kwargs)
-
 
 def register_train_cli(train_sub: Any) -> None:
     """Add ``rdkit-dance train tokenizer`` to the ``train`` command's sub-commands."""

@@ -148,6 +148,6 @@ def test_load_results_bad_files(tmp_path):
         tables.load_results(tmp_path / "other.json")
 
 
-def test_constant_features_left_out():
+def test_varying_features_left_out():
     feats = np.array([[1.0, 0.0, 2.0], [3.0, 0.0, 2.5]])
-    np.testing.assert_array_equal(tables._constant_features(feats), [True, False, True])
+    np.testing.assert_array_equal(tables._varying_features(feats), [True, False, True])

@@ -11,7 +11,7 @@ import numpy as np
 from ..formats import FormatError
 from ..motion import Dance
 from ..skeleton import (JOINT_NAMES, NUM_JOINTS, OFFSETS, PARENTS, axis_angle_to_matrix,
-                        children)
+                        children, kabsch_rotations)
 from .mapping import _IDX
 from .parse import matrix_to_euler
 
@@ -35,16 +35,6 @@ def _swing(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         p = np.cross(u[flip], w)
         ax[flip] = p / np.linalg.norm(p, axis=-1, keepdims=True)
     return axis_angle_to_matrix(ax * angle[:, None])
-
-
-def _kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
-    """Rotations R (T, 3, 3) minimising sum |R rest_i - obs_ti|^2 over unit directions."""
-    H = np.einsum("ni,tnj->tij", rest, obs)
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)))
-    D = np.broadcast_to(np.eye(3), H.shape).copy()
-    D[:, 2, 2] = d
-    return np.swapaxes(Vt, 1, 2) @ D @ np.swapaxes(U, 1, 2)
 
 
 def _smoothstep(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -108,7 +98,7 @@ def positions_to_rotations(joints: np.ndarray, offsets: np.ndarray | None = None
     kids = children(PARENTS)
     W = np.empty((T, NUM_JOINTS, 3, 3))
     # Multi-child joints first: they depend only on positions, and the spine twist needs them.
-    multi = {k: _kabsch(_unit(off[kids[k]])[0], _unit(P[:, kids[k]] - P[:, k:k + 1])[0])
+    multi = {k: kabsch_rotations(_unit(off[kids[k]])[0], _unit(P[:, kids[k]] - P[:, k:k + 1])[0])
              for k in range(NUM_JOINTS) if len(kids[k]) > 1}
     x = np.array([1.0, 0.0, 0.0])
     for k, p in enumerate(PARENTS):
@@ -162,7 +152,8 @@ def _fit_offsets(P: np.ndarray) -> np.ndarray:
     for _ in range(2):
         for k in range(NUM_JOINTS):
             if len(kids[k]) > 1:
-                R = _kabsch(_unit(off[kids[k]])[0], _unit(P[:, kids[k]] - P[:, k:k + 1])[0])
+                R = kabsch_rotations(_unit(off[kids[k]])[0],
+                                     _unit(P[:, kids[k]] - P[:, k:k + 1])[0])
                 loc = np.einsum("tji,tnj->tni", R, P[:, kids[k]] - P[:, k:k + 1])
                 off[kids[k]] = loc.mean(axis=0)
     return off

@@ -140,8 +140,10 @@ def _chain(graph: TransitionGraph, genre, temperature, no_repeat) -> _Chain:
 
 
 def _code_space(graph: TransitionGraph, code_vectors: Callable) -> np.ndarray:
-    """(N, D) code vectors of all nodes in sorted order, cached per graph version."""
-    key = ("vectors", id(code_vectors))
+    """(N, D) code vectors of all nodes in sorted order, cached per graph version for the
+    last ``code_vectors`` seen (one slot: a caller that makes a new function per walk, as
+    :func:`rdkit_dance.pipeline.generate` does, must not grow the cache)."""
+    key = ("vectors",)
     hit = graph._cache.get(key)
     if hit is None or hit[0] is not code_vectors:
         vecs = [np.asarray(code_vectors(n), dtype=np.float64).reshape(-1) for n in graph.nodes]
@@ -393,9 +395,8 @@ def tokenizer_code_vectors(tokenizer: Any) -> Callable[[KeyMotion], np.ndarray]:
     """:func:`codebook_vectors` from a tokenizer's top and bottom codebooks.
 
     Looks for ``tokenizer.codebooks()`` returning ``(top (K_top, C), bottom (K_bottom, C))``,
-    ``codebook('top')`` / ``codebook('bottom')``, attributes ``top_codebook`` /
-    ``bottom_codebook``, or (:class:`rdkit_dance.vqvae.Tokenizer`) the codebooks of its
-    model's quantisers; tensors are converted to numpy.
+    ``codebook('top')`` / ``codebook('bottom')`` (:class:`rdkit_dance.vqvae.Tokenizer`), or
+    attributes ``top_codebook`` / ``bottom_codebook``; tensors are converted to numpy.
     """
     def as_np(x: Any) -> np.ndarray:
         if hasattr(x, "detach"):
@@ -408,12 +409,6 @@ def tokenizer_code_vectors(tokenizer: Any) -> Callable[[KeyMotion], np.ndarray]:
         top, bottom = tokenizer.codebook("top"), tokenizer.codebook("bottom")
     elif hasattr(tokenizer, "top_codebook") and hasattr(tokenizer, "bottom_codebook"):
         top, bottom = tokenizer.top_codebook, tokenizer.bottom_codebook
-    elif hasattr(getattr(tokenizer, "model", None), "vq_bottom"):
-        # rdkit_dance.vqvae.Tokenizer: its MotionVQVAE's quantisers. A single-level
-        # tokenizer has no top codebook (its top codes are all 0): a zero vector stands in.
-        model = tokenizer.model
-        bottom = model.vq_bottom.codebook
-        top = model.vq_top.codebook if hasattr(model, "vq_top") else np.zeros((1, 1))
     else:
         raise GraphError(f"{type(tokenizer).__name__} exposes no codebooks (expected "
                          "codebooks(), codebook(level) or top_codebook/bottom_codebook)")
