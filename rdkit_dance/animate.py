@@ -37,6 +37,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from .errors import RenderingUnavailable
 from .motion import Dance, MotionError, validate_joints
 from .skeleton import JOINT_NAMES, LEFT_RIGHT_PAIRS, NUM_JOINTS, PARENTS
 
@@ -48,9 +49,6 @@ __all__ = ["check_rendering", "rendering_available", "dancer_mesh", "floor_mesh"
 # ---------------------------------------------------------------------------------------------
 # Headless rendering: probe once in a subprocess, because a missing EGL/OSMesa segfaults vtk.
 # ---------------------------------------------------------------------------------------------
-
-class RenderingUnavailable(RuntimeError):
-    """Off-screen OpenGL rendering does not work on this machine."""
 
 
 _INSTALL_HINT = ("install the system packages for headless OpenGL: on Debian/Ubuntu "

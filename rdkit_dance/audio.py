@@ -40,6 +40,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from .errors import AudioError
+
 __all__ = ["AudioError", "BeatConfig", "BeatScore", "Music", "load_audio", "load_music",
            "beat_track", "beat_frames", "beat_f_measure", "onset_envelope", "pulse_clarity",
            "MIN_DURATION", "register_cli"]
@@ -50,10 +52,6 @@ MIN_DURATION = 2.0
 
 # Audio whose peak is below this (about -80 dBFS) counts as silence.
 SILENCE_PEAK = 1e-4
-
-
-class AudioError(ValueError):
-    """Audio that cannot be used: missing, empty, not audio, silent, beatless or too short."""
 
 
 # ----------------------------------------------------------------------------- configuration

@@ -43,6 +43,7 @@ from torch.nn import functional as F
 
 from .motion import Dance
 from .skeleton import FPS
+from .errors import BaselineError
 
 __all__ = ["key_pose", "interpolate_poses", "graph_linear_dance", "random_keys_dance",
            "music_step_features", "ARConfig", "CodeAR", "ARSequence", "ar_sequences",
@@ -55,10 +56,6 @@ RATIO = TOP_RATE // BOTTOM_RATE
 N_MUSIC_FEATURES = 4
 AR_KIND = "ar_baseline"
 AR_FILE = "ar.pt"
-
-
-class BaselineError(ValueError):
-    """Input a baseline cannot use (too few beats, a clip shorter than the context, ...)."""
 
 
 # -- shared helpers ----------------------------------------------------------------------------

@@ -17,16 +17,13 @@ import dataclasses
 import os
 from pathlib import Path
 from typing import Any
+from .errors import CheckpointError
 
 __all__ = ["CHECKPOINT_VERSION", "CheckpointError", "save_checkpoint", "load_checkpoint",
            "config_to_dict", "config_from_dict", "load_weights"]
 
 #: Bumped when the layout of ``state`` changes incompatibly.
 CHECKPOINT_VERSION = 1
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used here (missing, corrupt, other kind/version/config)."""
 
 
 def config_to_dict(config: Any) -> dict:

@@ -21,7 +21,7 @@ _COMMAND_MODULES = [
     "rdkit_dance.metrics",
     "rdkit_dance.graph",
     "rdkit_dance.train",
-    "rdkit_dance.aist",
+    "rdkit_dance.datasets",
     "rdkit_dance.tables",
 ]
 

@@ -13,16 +13,13 @@ from typing import Any
 
 import numpy as np
 
-from .motion import Dance, MotionError, validate_joints
+from .errors import FormatError, MotionError
+from .motion import Dance, register_io, validate_joints
 
 __all__ = ["load_dance", "save_dance", "FormatError", "NPZ_FORMAT_VERSION"]
 
 #: Version of our ``.npz`` layout (SPEC section 8); bumped only with a reader for the old one.
 NPZ_FORMAT_VERSION = 1
-
-
-class FormatError(MotionError):
-    """A file that cannot be read as a dance (missing, corrupt, unsafe, or malformed)."""
 
 
 _INT_FIELDS = ("beat_frames", "key_frames", "top_codes", "bottom_codes")
@@ -161,3 +158,6 @@ def save_dance(dance: Dance, path: str | Path, **kwargs: Any) -> Path:
         from .bvh import write_bvh
         return write_bvh(dance, path, **kwargs)
     raise FormatError(f"{path}: cannot write {ext!r}; use .npz or .bvh")
+
+
+register_io(load_dance, save_dance)

@@ -54,6 +54,7 @@ from torch.nn import functional as F
 
 from .checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
 from .vqvae import BOTTOM_RATE, TOP_RATE  # motion frames per code (SPEC 3: 3.75 / 15 Hz)
+from .errors import InterpolatorError
 
 __all__ = ["InterpolatorConfig", "PoseInterpolator", "InterpolatorError", "end_weight",
            "span_loss", "joint_attention_mask", "decode_spans", "plan_top_keys",
@@ -68,11 +69,6 @@ METRICS_FILE = "metrics.json"
 
 # Roles of the tokens (a learned embedding each).
 _ROLE_STYLE, _ROLE_TOP, _ROLE_START, _ROLE_END, _ROLE_GEN = range(5)
-
-
-class InterpolatorError(ValueError):
-    """Input the interpolator cannot use (span too short or long, codes outside a codebook,
-    key frames out of order, style of the wrong size)."""
 
 
 @dataclass(frozen=True)

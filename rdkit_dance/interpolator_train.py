@@ -253,7 +253,6 @@ def evaluate_spans(model: PoseInterpolator, src: _SpanBatchSource, batch_size: i
             "copy_endpoint": _accuracies(copy, true, src.n)}
 
 
-
 # Batches of a level are drawn from a generator seeded by (seed, stage id, step).
 _STAGE_ID = {"top": 0, "bottom": 1}
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from .motion import Dance, MotionError, resample_joints, validate_joints
 from .skeleton import FPS, JOINT_NAMES, NUM_JOINTS
+from .errors import MetricsError, MetricsWarning
 
 __all__ = ["kinetic_features", "geometric_features", "fid", "diversity", "normalize",
            "motion_beats", "beat_align_score", "beat_align_chance", "pfc", "evaluate",
@@ -44,14 +45,6 @@ __all__ = ["kinetic_features", "geometric_features", "fid", "diversity", "normal
 
 KINETIC_DIM = 3 * NUM_JOINTS  # 72
 GEOMETRIC_DIM = 32
-
-
-class MetricsError(ValueError):
-    """Inputs a metric cannot be computed on (too few sequences, no beats, mismatched sizes)."""
-
-
-class MetricsWarning(UserWarning):
-    """A metric was computed as the reference does, but its value is unlikely to mean much."""
 
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}

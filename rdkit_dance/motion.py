@@ -18,14 +18,22 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .skeleton import FPS, NUM_JOINTS
+from .errors import MotionError
+from .skeleton import FPS, NUM_JOINTS, joint_index
 
 __all__ = ["Dance", "MotionError", "validate_joints", "resample_joints", "to_root_relative",
-           "from_root_relative", "windows"]
+           "from_root_relative", "windows", "feet_on_floor", "register_io"]
+
+# Readers and writers by file extension. ``formats`` fills these in when it is imported (and
+# ``import rdkit_dance`` imports it), so this module never imports ``formats``: the layering
+# is motion <- formats, with no circle.
+_IO: dict[str, Any] = {}
 
 
-class MotionError(ValueError):
-    """Motion data that cannot be used (wrong shape, NaN/inf, empty, bad frame rate)."""
+def register_io(load: Any, save: Any) -> None:
+    """Install the file functions :meth:`Dance.load` and :meth:`Dance.save` call."""
+    _IO["load"], _IO["save"] = load, save
+
 
 
 def validate_joints(joints: Any, num_joints: int | None = NUM_JOINTS, name: str = "joints",
@@ -326,11 +334,33 @@ class Dance:
     # -- files -------------------------------------------------------------------------------
     def save(self, path: str | Path, **kwargs: Any) -> Path:
         """Write ``.npz`` (our format, SPEC section 8) or ``.bvh`` by the file extension."""
-        from .formats import save_dance
-        return save_dance(self, path, **kwargs)
+        return _IO["save"](self, path, **kwargs)
 
     @classmethod
     def load(cls, path: str | Path, **kwargs: Any) -> "Dance":
         """Read any supported file; see :func:`rdkit_dance.load_dance`."""
-        from .formats import load_dance
-        return load_dance(path, **kwargs)
+        return _IO["load"](path, **kwargs)
+
+
+def feet_on_floor(joints: np.ndarray, fps: float = FPS, window_s: float = 2.0) -> np.ndarray:
+    """Put the feet on the floor without flattening jumps.
+
+    The velocity decoder's vertical root speed integrates to a slow drift. The floor under
+    the dancer is estimated as the morphological opening (running minimum, then running
+    maximum, over ``window_s`` seconds) of the lowest foot joint's height: it follows slow
+    drift exactly (ramps survive an opening) but not a jump shorter than the window, so
+    subtracting it removes drift and sinking while a jump stays a jump. A final shift makes
+    sure no joint is below y = 0.
+    """
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d, minimum_filter1d
+
+    j = np.array(joints, dtype=np.float32, copy=True)
+    feet = [joint_index(n) for n in ("lankle", "rankle", "ltoes", "rtoes")]
+    low = j[:, feet, 1].min(axis=1).astype(np.float64)
+    w = max(1, int(window_s * fps))
+    opened = maximum_filter1d(minimum_filter1d(low, size=w, mode="nearest"), size=w,
+                              mode="nearest")
+    floor = gaussian_filter1d(opened, sigma=fps / 10, mode="nearest")  # no steps at corners
+    j[..., 1] -= floor[:, None].astype(np.float32)
+    j[..., 1] -= min(0.0, float(j[..., 1].min()))
+    return j

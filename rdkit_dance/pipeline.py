@@ -22,38 +22,30 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .motion import Dance
-from .skeleton import FPS
+from .datasets import samples_dir
+from .motion import Dance, feet_on_floor
+from .skeleton import BOTTOM_RATE, FPS, TOP_RATE, rigid_bones
+from .errors import BundleError
 
 __all__ = ["Bundle", "BundleError", "load_bundle", "default_bundle_path", "generate",
            "sample_music_path", "BUNDLE_FORMAT", "train_all", "beat_key_frames"]
 
 #: Layout version of a bundle folder's manifest.
 BUNDLE_FORMAT = 1
-TOP_RATE, BOTTOM_RATE = 16, 4
-
-
-class BundleError(ValueError):
-    """A bundle folder that is missing or incomplete."""
-
-
-def _samples_dir() -> Path:
-    env = os.environ.get("RDKIT_DANCE_SAMPLES")
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "data" / "samples"
 
 
 def default_bundle_path() -> Path:
     """The tiny pretrained bundle shipped in ``data/samples/bundle`` (override the folder with
     the ``RDKIT_DANCE_BUNDLE`` environment variable)."""
     env = os.environ.get("RDKIT_DANCE_BUNDLE")
-    return Path(env) if env else _samples_dir() / "bundle"
+    return Path(env) if env else samples_dir() / "bundle"
 
 
 def sample_clip():
     """A bundled clip with music (the first test-split clip of ``data/samples/corpus``):
     music the bundled models never heard, with its ground-truth dance and genre."""
-    from .datasets import load_corpus
-    corpus = load_corpus(_samples_dir() / "corpus")
+    from .datasets import load_corpus, sample_corpus_path
+    corpus = load_corpus(sample_corpus_path())
     clips = [c for c in corpus.test if c.music] or [c for c in corpus if c.music]
     if not clips:
         raise BundleError(f"{corpus.root}: no clip with music")
@@ -190,71 +182,6 @@ def decode_codes(tokenizer: Any, top_codes: np.ndarray, bottom_codes: np.ndarray
     vel = np.concatenate(vel_parts)[:n_frames]
     rel = rel.reshape(len(rel), -1, 3).astype(np.float32)
     return from_root_relative(rel, vel, np.zeros(3), fps=FPS).astype(np.float32)
-
-
-def rigid_bones(joints: np.ndarray) -> np.ndarray:
-    """Give decoded joints a rigid SMPL-24 skeleton (rest bone lengths, rigid pelvis/chest).
-
-    A decoder predicts each joint on its own, so bones stretch by millimetres from frame to
-    frame; a real body does not, and BVH (rotations on fixed offsets) cannot say it. Walking
-    the hierarchy from the root: a joint with one child keeps the bone's direction with the
-    rest length, ``p_k = p_parent + |offset_k| * unit(q_k - q_parent)``; a joint with several
-    children (pelvis, chest) gets the rotation that best fits its children (Kabsch) and places
-    them at their rest offsets, so the hips and shoulders stay a rigid frame. The result is
-    exactly representable as rotations on the SMPL-24 hierarchy (lossless BVH export).
-
-    Parameters
-    ----------
-    joints : np.ndarray [shape=(T, 24, 3)]
-
-    Returns
-    -------
-    np.ndarray [shape=(T, 24, 3)], float32
-    """
-    from .skeleton import OFFSETS, PARENTS, children, kabsch_rotations
-    q = np.asarray(joints, dtype=np.float64)
-    out = np.empty_like(q)
-    out[:, 0] = q[:, 0]
-    for p, kids in enumerate(children(PARENTS)):
-        if not kids:
-            continue
-        if len(kids) == 1:
-            k = kids[0]
-            d = q[:, k] - q[:, p]
-            n = np.linalg.norm(d, axis=-1, keepdims=True)
-            rest = OFFSETS[k] / np.linalg.norm(OFFSETS[k])
-            unit = np.where(n > 1e-9, d / np.maximum(n, 1e-12), rest)  # degenerate: rest dir
-            out[:, k] = out[:, p] + np.linalg.norm(OFFSETS[k]) * unit
-        else:
-            A = OFFSETS[kids]                                  # (n, 3) rest offsets
-            R = kabsch_rotations(A, q[:, kids] - q[:, p][:, None])   # maps A onto the observed
-            out[:, kids] = out[:, p][:, None] + np.einsum("tij,nj->tni", R, A)
-    return out.astype(np.float32)
-
-
-def feet_on_floor(joints: np.ndarray, fps: float = FPS, window_s: float = 2.0) -> np.ndarray:
-    """Put the feet on the floor without flattening jumps.
-
-    The velocity decoder's vertical root speed integrates to a slow drift. The floor under
-    the dancer is estimated as the morphological opening (running minimum, then running
-    maximum, over ``window_s`` seconds) of the lowest foot joint's height: it follows slow
-    drift exactly (ramps survive an opening) but not a jump shorter than the window, so
-    subtracting it removes drift and sinking while a jump stays a jump. A final shift makes
-    sure no joint is below y = 0.
-    """
-    from scipy.ndimage import gaussian_filter1d, maximum_filter1d, minimum_filter1d
-
-    from .skeleton import joint_index
-    j = np.array(joints, dtype=np.float32, copy=True)
-    feet = [joint_index(n) for n in ("lankle", "rankle", "ltoes", "rtoes")]
-    low = j[:, feet, 1].min(axis=1).astype(np.float64)
-    w = max(1, int(window_s * fps))
-    opened = maximum_filter1d(minimum_filter1d(low, size=w, mode="nearest"), size=w,
-                              mode="nearest")
-    floor = gaussian_filter1d(opened, sigma=fps / 10, mode="nearest")  # no steps at corners
-    j[..., 1] -= floor[:, None].astype(np.float32)
-    j[..., 1] -= min(0.0, float(j[..., 1].min()))
-    return j
 
 
 def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: Any = None,

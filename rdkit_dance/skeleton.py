@@ -13,16 +13,28 @@ Only numpy is imported here: ``import rdkit_dance`` stays light.
 """
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
+
+from .errors import FormatError
 
 __all__ = [
     "JOINT_NAMES", "PARENTS", "OFFSETS", "REST_POSITIONS", "PELVIS_REST", "NUM_JOINTS", "FPS",
     "axis_angle_to_matrix", "matrix_to_axis_angle", "forward_kinematics", "rest_pose",
     "bone_lengths", "joint_index", "children", "LEFT_RIGHT_PAIRS", "kabsch_rotations",
+    "JOINT_INDEX", "TOP_RATE", "BOTTOM_RATE", "CODE_RATIO", "complete_smpl24", "rigid_bones",
 ]
 
 #: Canonical motion frame rate (AIST++ is 60 fps).
 FPS = 60
+
+#: Motion frames per top code and per bottom code at 60 fps (paper 2.1: the encoder E1
+#: downsamples x4, E2 x4 more; top 3.75 Hz, bottom 15 Hz). Defined once, here.
+TOP_RATE = 16
+BOTTOM_RATE = 4
+#: Bottom codes per top code.
+CODE_RATIO = TOP_RATE // BOTTOM_RATE
 
 JOINT_NAMES: tuple[str, ...] = (
     "root", "lhip", "rhip", "belly", "lknee", "rknee", "spine", "lankle", "rankle", "chest",
@@ -32,6 +44,8 @@ JOINT_NAMES: tuple[str, ...] = (
 PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17,
                             18, 19, 20, 21)
 NUM_JOINTS = 24
+#: Joint name -> index in JOINT_NAMES.
+JOINT_INDEX: dict[str, int] = {n: i for i, n in enumerate(JOINT_NAMES)}
 
 #: Rest offset of every joint from its parent, metres (SMPL zero shape, y-up).
 OFFSETS = np.array([
@@ -271,3 +285,168 @@ def bone_lengths(joints: np.ndarray, parents=PARENTS) -> np.ndarray:
     idx = [k for k, p in enumerate(parents) if p >= 0]
     par = [parents[k] for k in idx]
     return np.linalg.norm(joints[..., idx, :] - joints[..., par, :], axis=-1)
+
+
+# ------------------------------------------------------- rigid bones and joint completion
+
+def rigid_bones(joints: np.ndarray) -> np.ndarray:
+    """Give decoded joints a rigid SMPL-24 skeleton (rest bone lengths, rigid pelvis/chest).
+
+    A decoder predicts each joint on its own, so bones stretch by millimetres from frame to
+    frame; a real body does not, and BVH (rotations on fixed offsets) cannot say it. Walking
+    the hierarchy from the root: a joint with one child keeps the bone's direction with the
+    rest length, ``p_k = p_parent + |offset_k| * unit(q_k - q_parent)``; a joint with several
+    children (pelvis, chest) gets the rotation that best fits its children (Kabsch) and places
+    them at their rest offsets, so the hips and shoulders stay a rigid frame. The result is
+    exactly representable as rotations on the SMPL-24 hierarchy (lossless BVH export).
+
+    Parameters
+    ----------
+    joints : np.ndarray [shape=(T, 24, 3)]
+
+    Returns
+    -------
+    np.ndarray [shape=(T, 24, 3)], float32
+    """
+    q = np.asarray(joints, dtype=np.float64)
+    out = np.empty_like(q)
+    out[:, 0] = q[:, 0]
+    for p, kids in enumerate(children(PARENTS)):
+        if not kids:
+            continue
+        if len(kids) == 1:
+            k = kids[0]
+            d = q[:, k] - q[:, p]
+            n = np.linalg.norm(d, axis=-1, keepdims=True)
+            rest = OFFSETS[k] / np.linalg.norm(OFFSETS[k])
+            unit = np.where(n > 1e-9, d / np.maximum(n, 1e-12), rest)  # degenerate: rest dir
+            out[:, k] = out[:, p] + np.linalg.norm(OFFSETS[k]) * unit
+        else:
+            A = OFFSETS[kids]                                  # (n, 3) rest offsets
+            R = kabsch_rotations(A, q[:, kids] - q[:, p][:, None])   # maps A onto the observed
+            out[:, kids] = out[:, p][:, None] + np.einsum("tij,nj->tni", R, A)
+    return out.astype(np.float32)
+
+
+#: Joints every mapping must find in the source; the rest can be estimated.
+_REQUIRED = ("lhip", "rhip", "lknee", "rknee", "lankle", "rankle", "lshoulder", "rshoulder",
+             "lelbow", "relbow", "lwrist", "rwrist")
+
+_REST = {n: REST_POSITIONS[i] for n, i in JOINT_INDEX.items()}
+_MID_HIP_Y = 0.5 * (_REST["lhip"][1] + _REST["rhip"][1])
+#: Heights along the spine chain above the mid-hip point in the SMPL rest pose (metres):
+#: missing chain joints are placed between present ones at these proportions.
+_CHAIN = ("root", "belly", "spine", "chest", "neck", "head")
+_CHAIN_H = {n: _REST[n][1] - _MID_HIP_Y for n in _CHAIN}
+
+
+def _collar_weights(side: str) -> tuple[float, float]:
+    """(a, b) with collar ~ chest + a (shoulder - chest) + b (neck - chest), least squares on
+    the SMPL rest pose: where a source has no clavicle joint."""
+    c = _REST["chest"]
+    A = np.stack([_REST[f"{side}shoulder"] - c, _REST["neck"] - c], axis=1)
+    ab, *_ = np.linalg.lstsq(A, _REST[f"{side}inshoulder"] - c, rcond=None)
+    return float(ab[0]), float(ab[1])
+
+
+def complete_smpl24(found: Mapping[str, np.ndarray],
+                    extra: Mapping[str, np.ndarray] | None = None,
+                    ) -> tuple[np.ndarray, dict[str, str]]:
+    """Fill the SMPL-24 joints a source skeleton lacks, from the ones it has.
+
+    Rules (each recorded in the returned ``how``), derived from the SMPL rest pose:
+
+    * ``root`` (pelvis): on the line from the mid-hip point to the lowest spine joint found,
+      at SMPL's proportion (the pelvis sits above the hip joints).
+    * ``belly``/``spine``/``chest``/``neck``: between the nearest chain joints found below
+      and above, at SMPL's height proportions.
+    * ``head``: above the neck, continuing chest->neck at SMPL's proportion.
+    * ``linshoulder``/``rinshoulder`` (clavicles): the least-squares combination of
+      chest->shoulder and chest->neck that gives SMPL's clavicle.
+    * ``ltoes``/``rtoes``: ``extra['ltoes']`` if given (a foot End Site), else 13 cm ahead of
+      and 6 cm below the ankle, scaled by leg length, along the body's forward direction.
+    * ``lhand``/``rhand``: ``extra['lhand']`` if given (finger bases, a wrist End Site), else
+      the forearm continued by 1/3 (SMPL's hand/forearm ratio).
+
+    Parameters
+    ----------
+    found : mapping of SMPL joint name -> np.ndarray [shape=(T, 3)]
+        Joints the source has. ``lhip rhip lknee rknee lankle rankle lshoulder rshoulder lelbow
+        relbow lwrist rwrist`` and one of ``neck``/``head`` are required.
+    extra : mapping, optional
+        Source-specific estimates for ``ltoes rtoes lhand rhand``, used when ``found`` lacks
+        them.
+
+    Returns
+    -------
+    joints : np.ndarray [shape=(T, 24, 3)]
+    how : dict
+        For every joint estimated here, how.
+
+    Raises
+    ------
+    FormatError
+        If a required joint is missing (the message lists them).
+    """
+    J = {k: np.asarray(v, dtype=np.float64) for k, v in found.items()}
+    extra = dict(extra or {})
+    missing = [n for n in _REQUIRED if n not in J]
+    if "neck" not in J and "head" not in J:
+        missing.append("neck or head")
+    if missing:
+        raise FormatError(f"cannot map onto SMPL-24: no source joint for {', '.join(missing)}")
+    how: dict[str, str] = {}
+    mid_hip = 0.5 * (J["lhip"] + J["rhip"])
+    H = dict(_CHAIN_H)
+
+    if "root" not in J:
+        top = next(n for n in _CHAIN[1:] if n in J)
+        J["root"] = mid_hip + H["root"] / H[top] * (J[top] - mid_hip)
+        how["root"] = f"mid-hip -> {top} at {H['root'] / H[top]:.2f} (SMPL proportion)"
+    if "head" not in J:
+        below = "chest" if "chest" in J else "spine" if "spine" in J else "root"
+        f = (H["head"] - H["neck"]) / (H["neck"] - H[below])
+        J["head"] = J["neck"] + f * (J["neck"] - J[below])
+        how["head"] = f"neck + {f:.2f} x ({below} -> neck)"
+    for n in ("belly", "spine", "chest", "neck"):
+        if n in J:
+            continue
+        i = _CHAIN.index(n)
+        lo = next(m for m in reversed(_CHAIN[:i]) if m in J)
+        hi = next(m for m in _CHAIN[i + 1:] if m in J)
+        f = (H[n] - H[lo]) / (H[hi] - H[lo])
+        J[n] = J[lo] + f * (J[hi] - J[lo])
+        how[n] = f"between {lo} and {hi} at {f:.2f}"
+    for s in "lr":
+        if f"{s}inshoulder" not in J:
+            a, b = _collar_weights(s)
+            c = J["chest"]
+            J[f"{s}inshoulder"] = c + a * (J[f"{s}shoulder"] - c) + b * (J["neck"] - c)
+            how[f"{s}inshoulder"] = f"chest + {a:.2f} (chest->shoulder) + {b:.2f} (chest->neck)"
+    leg = np.median(np.linalg.norm(J["lknee"] - J["lhip"], axis=-1)
+                    + np.linalg.norm(J["lankle"] - J["lknee"], axis=-1))
+    leg_smpl = (np.linalg.norm(_REST["lknee"] - _REST["lhip"])
+                + np.linalg.norm(_REST["lankle"] - _REST["lknee"]))
+    up = J["neck"] - mid_hip
+    up /= np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-9)
+    fwd = np.cross(J["lhip"] - J["rhip"], up)
+    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
+    for s in "lr":
+        toes, hand = f"{s}toes", f"{s}hand"
+        if toes not in J:
+            if toes in extra:
+                J[toes] = np.asarray(extra[toes], dtype=np.float64)
+                how[toes] = extra.get(f"{toes}_how", "source estimate")
+            else:
+                k = leg / leg_smpl
+                J[toes] = J[f"{s}ankle"] + k * (0.13 * fwd - 0.06 * up)
+                how[toes] = "ankle + 13 cm forward, 6 cm down (scaled by leg length)"
+        if hand not in J:
+            if hand in extra:
+                J[hand] = np.asarray(extra[hand], dtype=np.float64)
+                how[hand] = extra.get(f"{hand}_how", "source estimate")
+            else:
+                J[hand] = J[f"{s}wrist"] + (J[f"{s}wrist"] - J[f"{s}elbow"]) / 3.0
+                how[hand] = "forearm continued by 1/3"
+    joints = np.stack([J[n] for n in JOINT_NAMES], axis=1)
+    return joints, how

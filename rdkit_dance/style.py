@@ -31,6 +31,7 @@ from torch import nn
 from .checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
 from .motion import validate_joints
 from .skeleton import FPS, NUM_JOINTS
+from .errors import StyleError
 
 __all__ = ["StyleConfig", "StyleEncoder", "StyleError", "train_style", "load_style",
            "style_features", "register_train_cli"]
@@ -42,10 +43,6 @@ METRICS_FILE = "metrics.json"
 
 #: Input channels per frame: 24 root-relative joints and their velocities, x/y/z each.
 N_FEATURES = 2 * NUM_JOINTS * 3
-
-
-class StyleError(ValueError):
-    """A style request that cannot be met (unknown genre, clip too short, bad data)."""
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .skeleton import FPS
+from .errors import TablesError
 
 __all__ = ["Budget", "BUDGETS", "ROWS", "COLUMNS", "CORRECTED_COLUMNS", "run_tables", "format_results",
            "markdown_table", "load_results", "TablesError", "register_cli", "PAPER_TABLES"]
@@ -91,10 +92,6 @@ PAPER_TABLES: dict[str, Any] = {
 }
 
 RESULTS_FORMAT = 1
-
-
-class TablesError(ValueError):
-    """A request :func:`run_tables` cannot carry out (unknown row or budget, bad seeds)."""
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from rdkit_dance import FormatError, load_corpus, load_dance
-from rdkit_dance.aist import (AIST_GENRES, COCO17_NAMES, build_aist_corpus, load_aist_pkl,
-                              parse_aist_name, register_cli, safe_load_pickle)
+from rdkit_dance.aist import AIST_GENRES, COCO17_NAMES, load_aist_pkl, parse_aist_name, safe_load_pickle
+from rdkit_dance.datasets import build_aist_corpus, register_cli
 from rdkit_dance.skeleton import JOINT_NAMES, forward_kinematics
 
 SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "aistpp_style_sample"
@@ -319,7 +319,7 @@ def test_cli_aist_corpus(tmp_path, capsys):
 def test_cli_main_reports_bad_input_in_one_line(tmp_path, capsys):
     from rdkit_dance import cli
 
-    assert "rdkit_dance.aist" in cli._COMMAND_MODULES
+    assert "aist-corpus" in cli.build_parser().format_help()
     rc = cli.main(["aist-corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2 and err.startswith("rdkit-dance aist-corpus: error: ")

@@ -25,7 +25,8 @@ skeleton onto SMPL-24, :func:`read_bvh`) and :mod:`.write` (inverse kinematics,
 :func:`write_bvh`); everything public is importable from ``rdkit_dance.bvh``.
 """
 
-from .mapping import PROFILES, complete_smpl24, detect_profile, figure_size, read_bvh
+from ..skeleton import complete_smpl24  # re-exported: it lives with the skeleton facts
+from .mapping import PROFILES, detect_profile, figure_size, read_bvh
 from .parse import BvhData, bvh_forward_kinematics, euler_to_matrix, matrix_to_euler, parse_bvh
 from .write import positions_to_rotations, write_bvh
 

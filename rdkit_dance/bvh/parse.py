@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..formats import FormatError
+from ..errors import FormatError
 
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}

@@ -8,11 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..formats import FormatError
+from ..errors import FormatError
 from ..motion import Dance
-from ..skeleton import (JOINT_NAMES, NUM_JOINTS, OFFSETS, PARENTS, axis_angle_to_matrix,
+from ..skeleton import (JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, OFFSETS, PARENTS, axis_angle_to_matrix,
                         children, kabsch_rotations)
-from .mapping import _IDX
 from .parse import matrix_to_euler
 
 
@@ -116,7 +115,7 @@ def positions_to_rotations(joints: np.ndarray, offsets: np.ndarray | None = None
         Ws = _swing(np.einsum("tij,j->ti", Wp, r), d) @ Wp
         target, weight = None, None
         if name in _HINGES:
-            c2, g, axis = _IDX[_HINGES[name][0]], _IDX[_HINGES[name][1]], _HINGES[name][2]
+            c2, g, axis = JOINT_INDEX[_HINGES[name][0]], JOINT_INDEX[_HINGES[name][1]], _HINGES[name][2]
             a_, la = _unit(P[:, c2] - P[:, k])
             b_, lb = _unit(P[:, g] - P[:, c2])
             n = np.cross(a_, b_)
@@ -125,7 +124,7 @@ def positions_to_rotations(joints: np.ndarray, offsets: np.ndarray | None = None
         elif name in _SPINE_TWIST:
             f = _SPINE_TWIST[name]
             lat = (1 - f) * np.einsum("tij,j->ti", W[:, 0], x) + f * np.einsum(
-                "tij,j->ti", multi[_IDX["chest"]], x)
+                "tij,j->ti", multi[JOINT_INDEX["chest"]], x)
             target, weight, ref = lat, np.ones(T), x
         if target is not None:
             a = np.einsum("tij,j->ti", Ws, ref)

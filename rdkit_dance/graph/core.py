@@ -13,6 +13,8 @@ from typing import Any, Callable, Hashable, Iterable, Mapping, NamedTuple, Seque
 import networkx as nx
 import numpy as np
 
+from ..errors import GraphError
+
 
 #: Frames per top code and per bottom code at 60 fps (SPEC section 3: 3.75 Hz and 15 Hz).
 TOP_RATE = 16
@@ -23,10 +25,6 @@ _VERSION = 1
 
 #: A key motion: ``(top_code, bottom_code)``. A coarsened graph may use ``-1`` for a level.
 KeyMotion = tuple[int, int]
-
-
-class GraphError(ValueError):
-    """A graph, walk request or graph file that cannot be used."""
 
 
 class ClipCodes(NamedTuple):
