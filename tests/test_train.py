@@ -15,7 +15,7 @@ from rdkit_dance.checkpoint import CheckpointError  # noqa: E402
 from rdkit_dance.datasets import Clip, load_corpus, write_corpus  # noqa: E402
 from rdkit_dance.motion import Dance  # noqa: E402
 from rdkit_dance.skeleton import forward_kinematics  # noqa: E402
-from rdkit_dance.train import (Stage, _MotionData, fit, tokenizer_stages,  # noqa: E402
+from rdkit_dance.train import (MotionWindows, Stage, fit, tokenizer_stages,  # noqa: E402
                                train_tokenizer)
 from rdkit_dance.vqvae import Tokenizer, TokenizerConfig  # noqa: E402
 
@@ -119,12 +119,12 @@ def test_ablation_flags(corpus_dir, tmp_path):
 
 def test_batches_are_a_function_of_the_step(corpus_dir):
     clips = load_corpus(corpus_dir).train
-    data = _MotionData(clips, 32, 4, seed=1, fps=60)
+    data = MotionWindows(clips, 32, 4, seed=1, fps=60)
     b = data.batcher(0)
     assert torch.equal(b(5)["rel"], b(5)["rel"]) and not torch.equal(b(5)["rel"], b(6)["rel"])
     assert b(5)["rel"].shape == (4, 32, 72) and b(5)["vel"].shape == (4, 32, 3)
     with pytest.raises(ValueError, match="no training clip has 1000 frames"):
-        _MotionData(clips, 1000, 4, seed=1, fps=60)
+        MotionWindows(clips, 1000, 4, seed=1, fps=60)
 
 
 def test_lr_schedule():

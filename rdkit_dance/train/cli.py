@@ -1,0 +1,185 @@
+"""The ``rdkit-dance train ...`` commands: every training recipe's command line, in one place.
+
+::
+
+    rdkit-dance train tokenizer     --data D --out O [--preset tiny|paper] ...   (paper 2.1)
+    rdkit-dance train style         --data D --out O ...                        (paper 2.3, S)
+    rdkit-dance train interpolator  --data D --tokenizer T --out O ...          (paper 2.3)
+    rdkit-dance train all           --data D --out BUNDLE ...                   (all of them)
+
+This module imports only the standard library and :mod:`rdkit_dance.presets`: building the
+parser (``rdkit-dance --help``) never loads torch. Each command function imports its trainer
+when it runs. The trainers themselves are in :mod:`rdkit_dance.train` (tokenizer, style,
+interpolator) and :func:`rdkit_dance.pipeline.train_all`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from ..presets import PRESET_NAMES
+
+__all__ = ["register_cli"]
+
+
+def register_cli(sub: Any) -> None:
+    """Add ``rdkit-dance train`` with one sub-command per trainable model.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The top-level sub-parsers of ``rdkit-dance``.
+    """
+    p = sub.add_parser("train", help="train a model (tokenizer, style, interpolator, all)",
+                       description="Train a model on a corpus folder. Runs under torchrun "
+                                   "for several processes/GPUs.")
+    train_sub = p.add_subparsers(dest="model", metavar="MODEL")
+    _add_tokenizer(train_sub)
+    _add_style(train_sub)
+    _add_interpolator(train_sub)
+    _add_all(train_sub)
+    p.set_defaults(func=lambda args: p.print_help() or 0)
+
+
+# -- train tokenizer ---------------------------------------------------------------------------
+
+def _add_tokenizer(train_sub: Any) -> None:
+    p = train_sub.add_parser(
+        "tokenizer", help="train the VQ-VAE-2 motion tokenizer on a corpus folder",
+        description="Train the VQ-VAE-2 motion tokenizer (paper section 2.1) in two stages; "
+                    "writes tokenizer.pt, metrics.json and a resumable train_state.pt.")
+    p.add_argument("--data", required=True, help="corpus folder (with corpus.json)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=None,
+                   help="total steps over both stages (default: the preset's)")
+    p.add_argument("--levels", type=int, choices=(1, 2), default=None,
+                   help="1 = single-level VQ-VAE ablation")
+    p.add_argument("--no-vel-acc", action="store_true",
+                   help="ablation: drop the velocity/acceleration loss terms (alpha = beta = 0)")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start over even if a checkpoint exists")
+    p.add_argument("--checkpoint-every", type=int, default=200)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_tokenizer)
+
+
+def _run_tokenizer(args: argparse.Namespace) -> int:
+    from .tokenizer import train_tokenizer
+    overrides: dict[str, Any] = {}
+    if args.levels is not None:
+        overrides["levels"] = args.levels
+    if args.no_vel_acc:
+        overrides.update(alpha=0.0, beta=0.0)
+    metrics = train_tokenizer(args.data, args.out, preset=args.preset, seed=args.seed,
+                              steps=args.steps, resume=not args.no_resume,
+                              checkpoint_every=args.checkpoint_every, progress=not args.quiet,
+                              **overrides)
+    keys = ("mpjpe_m", "root_velocity_error_mps", "top_usage", "bottom_usage", "train_seconds")
+    print(json.dumps({k: metrics[k] for k in keys if k in metrics}, indent=1))
+    return 0
+
+
+# -- train style -------------------------------------------------------------------------------
+
+def _add_style(train_sub: Any) -> None:
+    p = train_sub.add_parser("style", help="train the style encoder (genre classifier)")
+    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
+    p.add_argument("--out", required=True, help="output folder (style.pt, metrics.json)")
+    p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=None, help="override the preset's steps")
+    p.add_argument("--no-resume", action="store_true", help="ignore a saved training state")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    # Accepted (and unused) so `train style` and `train interpolator` take the same flags.
+    p.add_argument("--tokenizer", default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=_run_style)
+
+
+def _run_style(args: argparse.Namespace) -> int:
+    from ..style import METRICS_FILE, MODEL_FILE, train_style
+    model = train_style(args.data, args.out, preset=args.preset, seed=args.seed,
+                        steps=args.steps, resume=not args.no_resume, progress=not args.quiet)
+    m = json.loads((Path(args.out) / METRICS_FILE).read_text())
+    acc = m["heldout"].get("clip_accuracy")
+    print(f"style encoder ({len(model.genres)} genres, S = {model.dim}-d) -> "
+          f"{Path(args.out) / MODEL_FILE}; held-out clip accuracy "
+          f"{'n/a' if acc is None else f'{acc:.2f}'} (chance {m['chance']:.2f})")
+    return 0
+
+
+# -- train interpolator ------------------------------------------------------------------------
+
+def _add_interpolator(train_sub: Any) -> None:
+    p = train_sub.add_parser(
+        "interpolator", help="train the top and bottom pose interpolators",
+        description="Train the conditional pose-interpolation networks (paper 2.3) on the "
+                    "spans between consecutive beats; writes top.pt, bottom.pt, style.pt and "
+                    "metrics.json.")
+    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
+    p.add_argument("--tokenizer", required=True, help="trained tokenizer folder")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--style", default=None,
+                   help="trained style encoder folder (default: train one into OUT/style)")
+    p.add_argument("--steps", type=int, default=None, help="steps per level")
+    p.add_argument("--alpha", type=float, default=None,
+                   help="end weighting of the loss (eq. 6); 0 = plain cross entropy")
+    p.add_argument("--attention", choices=["joint", "plain"], default=None,
+                   help="'plain' = Table 3 ablation without T->B fusion")
+    p.add_argument("--no-style", action="store_true", help="Table 3 ablation without S")
+    p.add_argument("--no-resume", action="store_true", help="start over")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_interpolator)
+
+
+def _run_interpolator(args: argparse.Namespace) -> int:
+    from ..interpolator_train import train_interpolator
+    overrides: dict[str, Any] = {}
+    if args.alpha is not None:
+        overrides["alpha"] = args.alpha
+    if args.attention is not None:
+        overrides["attention"] = args.attention
+    if args.no_style:
+        overrides["use_style"] = False
+    m = train_interpolator(args.data, args.tokenizer, args.out, preset=args.preset,
+                           seed=args.seed, style_dir=args.style, steps=args.steps,
+                           resume=not args.no_resume, progress=not args.quiet, **overrides)
+    for lv in ("top", "bottom"):
+        g = m[lv].get("greedy", {})
+        base = m[lv].get("copy_endpoint", {})
+        if g.get("interior") is not None:
+            print(f"{lv}: held-out interior accuracy {g['interior']:.3f} "
+                  f"(copy-endpoint baseline {base['interior']:.3f})")
+    print(f"models -> {args.out} ({m['train_seconds']:.0f} s)")
+    return 0
+
+
+# -- train all ---------------------------------------------------------------------------------
+
+def _add_all(train_sub: Any) -> None:
+    p = train_sub.add_parser("all", help="train every model and write a bundle",
+                             description="Tokenizer -> graph -> style encoder -> interpolators, "
+                                         "into one bundle folder.")
+    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
+    p.add_argument("--out", required=True, help="bundle folder to write")
+    p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tokenizer-steps", type=int, default=None)
+    p.add_argument("--interpolator-steps", type=int, default=None)
+    p.add_argument("--no-resume", action="store_true")
+    p.set_defaults(func=_run_all)
+
+
+def _run_all(args: argparse.Namespace) -> int:
+    from ..pipeline import train_all
+    path = train_all(args.data, args.out, preset=args.preset, seed=args.seed,
+                     tokenizer_steps=args.tokenizer_steps,
+                     interpolator_steps=args.interpolator_steps, resume=not args.no_resume)
+    m = json.loads((Path(path) / "manifest.json").read_text())
+    print(f"bundle written to {path}; training seconds: {m['training_seconds']}")
+    return 0
