@@ -15,7 +15,7 @@ import sys
 
 # Modules that add sub-commands, in the order they appear in ``--help``.
 _COMMAND_MODULES = [
-    "rdkit_dance.pipeline",
+    "rdkit_dance.commands",
     "rdkit_dance.synth",
     "rdkit_dance.audio",
     "rdkit_dance.metrics",
@@ -26,14 +26,22 @@ _COMMAND_MODULES = [
 ]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``prog: error: message``), exit 2,
+    like every other input error of the command line."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rdkit-dance",
         description="Music to 3D dance with the Rhythm Dancer method.")
     parser.add_argument("--version", action="version", version=f"rdkit-dance {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in _COMMAND_MODULES:
         importlib.import_module(name).register_cli(sub)
     return parser

@@ -1,140 +1,58 @@
-"""Music to dance, end to end: the paper's figure 1 (SPEC section 1).
+"""Music to dance, end to end: the paper's figure 1.
 
 ::
 
-    music --beats--> beat frames b_1..b_K (60 fps)
-    graph --walk---> K key motions (top code, bottom code), one per beat
-    interpolator --> top codes between key motions, then bottom codes conditioned on top
-    tokenizer -----> root-relative joints + velocity decoder -> root path -> Dance
+    music --beats--> beat frames b_1..b_K (60 fps)                 rdkit_dance.audio
+    graph --walk---> K key motions (top code, bottom code), one per beat   rdkit_dance.graph
+    interpolator --> top codes between key motions, then bottom codes      rdkit_dance.interpolator
+    tokenizer -----> root-relative joints + velocity decoder -> root path  rdkit_dance.vqvae
 
-:func:`generate` is those four lines; everything it needs lives in a :class:`Bundle` (one
-folder: tokenizer, graph, style encoder, interpolators and a manifest), made by
-``rdkit-dance train all`` and shipped tiny in ``data/samples/bundle``.
+:func:`generate` is those four stages and nothing else: each stage's work lives behind its
+own module's contract, and the few lines of glue between them (which beats can carry a key
+motion, which style vector, the finishing of decoded joints) are the small public functions
+below, so the baselines and the lessons call the very same steps. Everything the stages
+need sits in a :class:`~rdkit_dance.bundle.Bundle` (one folder, made by :func:`train_all`).
 """
 from __future__ import annotations
 
 import json
-import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .datasets import samples_dir
+from .bundle import (BUNDLE_FORMAT, Bundle, BundleError, default_bundle_path, load_bundle,
+                     sample_clip, sample_music_path)
+from .errors import AudioError
 from .motion import Dance, feet_on_floor
-from .skeleton import BOTTOM_RATE, FPS, TOP_RATE, rigid_bones
-from .errors import BundleError
+from .skeleton import BOTTOM_RATE, FPS, rigid_bones
 
-__all__ = ["Bundle", "BundleError", "load_bundle", "default_bundle_path", "generate",
-           "sample_music_path", "BUNDLE_FORMAT", "train_all", "beat_key_frames"]
-
-#: Layout version of a bundle folder's manifest.
-BUNDLE_FORMAT = 1
-
-
-def default_bundle_path() -> Path:
-    """The tiny pretrained bundle shipped in ``data/samples/bundle`` (override the folder with
-    the ``RDKIT_DANCE_BUNDLE`` environment variable)."""
-    env = os.environ.get("RDKIT_DANCE_BUNDLE")
-    return Path(env) if env else samples_dir() / "bundle"
+__all__ = ["generate", "train_all", "export", "beat_key_frames", "music_key_frames",
+           "choose_style", "finish_joints", "dance_from_codes",
+           # re-exported from rdkit_dance.bundle, where they live
+           "Bundle", "BundleError", "load_bundle", "default_bundle_path", "sample_clip",
+           "sample_music_path", "BUNDLE_FORMAT"]
 
 
-def sample_clip():
-    """A bundled clip with music (the first test-split clip of ``data/samples/corpus``):
-    music the bundled models never heard, with its ground-truth dance and genre."""
-    from .datasets import load_corpus, sample_corpus_path
-    corpus = load_corpus(sample_corpus_path())
-    clips = [c for c in corpus.test if c.music] or [c for c in corpus if c.music]
-    if not clips:
-        raise BundleError(f"{corpus.root}: no clip with music")
-    return clips[0]
-
-
-def sample_music_path() -> Path:
-    """The music file of :func:`sample_clip`."""
-    return sample_clip().music
-
-
-@dataclass
-class Bundle:
-    """Everything :func:`generate` needs, loaded from one folder.
-
-    Attributes
-    ----------
-    tokenizer : rdkit_dance.vqvae.Tokenizer
-    graph : rdkit_dance.graph.TransitionGraph
-    style : rdkit_dance.style.StyleEncoder or None
-        None when the interpolators were trained without a style vector.
-    top_model, bottom_model : rdkit_dance.interpolator.PoseInterpolator
-    manifest : dict
-    path : Path
-    """
-
-    tokenizer: Any
-    graph: Any
-    style: Any
-    top_model: Any
-    bottom_model: Any
-    manifest: dict = field(default_factory=dict)
-    path: Path | None = None
-
-    @property
-    def genres(self) -> list[str]:
-        return self.graph.genres
-
-    def __repr__(self) -> str:
-        return (f"Bundle({str(self.path)!r}, genres={self.genres}, "
-                f"nodes={len(self.graph)}, preset={self.manifest.get('preset')!r})")
-
-
-def load_bundle(folder: str | Path | None = None) -> Bundle:
-    """Load a bundle folder (default: :func:`default_bundle_path`).
-
-    Raises
-    ------
-    BundleError
-        If the folder or one of its parts is missing; the message says which and how to make
-        one (``rdkit-dance train all``).
-    """
-    import torch  # noqa: F401  (the parts need it; fail here, not halfway)
-
-    from .graph import TransitionGraph
-    from .interpolator import load_interpolators
-    from .style import StyleEncoder
-    from .vqvae import Tokenizer
-
-    root = Path(folder) if folder is not None else default_bundle_path()
-    manifest_path = root / "manifest.json"
-    if not manifest_path.is_file():
-        raise BundleError(f"{root}: not a model bundle (no manifest.json); make one with "
-                          f"`rdkit-dance train all --data CORPUS --out {root}`")
-    try:
-        manifest = json.loads(manifest_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise BundleError(f"{manifest_path}: not valid JSON ({exc})") from None
-    if manifest.get("bundle_format") != BUNDLE_FORMAT:
-        raise BundleError(f"{root}: bundle format {manifest.get('bundle_format')!r}, this "
-                          f"rdkit_dance reads {BUNDLE_FORMAT}; retrain with `rdkit-dance train all`")
-    for part in ("tokenizer", "graph.json", "interpolator"):
-        if not (root / part).exists():
-            raise BundleError(f"{root}: bundle lacks {part}")
-    style_path = root / "interpolator" / "style.pt"
-    style = StyleEncoder.load(style_path) if style_path.exists() else None
-    top, bottom = load_interpolators(root / "interpolator")
-    return Bundle(tokenizer=Tokenizer.load(root / "tokenizer"),
-                  graph=TransitionGraph.load(root / "graph.json"), style=style,
-                  top_model=top, bottom_model=bottom, manifest=manifest, path=root)
-
-
-# -- the stages ------------------------------------------------------------------------------
+# -- glue between the stages -----------------------------------------------------------------
 
 def beat_key_frames(beat_frames: np.ndarray, n_frames: int) -> np.ndarray:
     """Beat frames usable as key frames: inside the dance, at most one per bottom code.
 
     Two beats closer than one bottom code (4 frames, i.e. > 900 BPM) cannot both carry a key
     motion; the later one is dropped.
+
+    Parameters
+    ----------
+    beat_frames : np.ndarray [shape=(K,)], int
+        Music beats as motion frames (60 fps).
+    n_frames : int
+        Length of the dance in frames.
+
+    Returns
+    -------
+    np.ndarray [shape=(K',)], int64, sorted.
     """
     f = np.asarray(beat_frames, dtype=np.int64)
     f = f[(f >= 0) & (f < n_frames)]
@@ -146,22 +64,95 @@ def beat_key_frames(beat_frames: np.ndarray, n_frames: int) -> np.ndarray:
     return np.asarray(keep, dtype=np.int64)
 
 
-def decode_codes(tokenizer: Any, top_codes: np.ndarray, bottom_codes: np.ndarray,
-                 n_frames: int, chunk_top: int = 256, margin_top: int = 8) -> np.ndarray:
-    """Decode a code sequence of any length with bounded memory.
+def music_key_frames(music: Any, max_duration: float | None = None,
+                     **beat_options: Any) -> tuple[Any, int, np.ndarray]:
+    """Stage 1: music -> (music, dance length in frames, key frames).
 
-    The decoder is convolutional, so a long sequence is decoded in chunks of ``chunk_top``
-    top codes with ``margin_top`` codes of context on each side, keeping only each chunk's
-    middle; the root velocities are then integrated once over the whole dance, so the root path
-    is continuous. Memory is O(chunk) whatever the length.
+    Parameters
+    ----------
+    music : str, Path, np.ndarray or rdkit_dance.audio.Music
+        An audio file, samples at 22050 Hz, or music whose beats are known.
+    max_duration : float, optional
+        Use only the first seconds.
+    **beat_options
+        Passed to :func:`rdkit_dance.audio.load_music` (e.g. a tempo range).
 
-    Returns
-    -------
-    np.ndarray [shape=(n_frames, 24, 3)], float32, the root starting at x = z = 0.
+    Raises
+    ------
+    AudioError
+        Missing, corrupt or silent music, or fewer than two usable beats.
     """
+    from .audio import Music, load_music
+
+    m = music if isinstance(music, Music) else load_music(music, fps=FPS,
+                                                          max_duration=max_duration,
+                                                          **beat_options)
+    n_frames = int(round(m.duration * FPS))
+    frames = beat_key_frames(m.beat_frames, n_frames)
+    if len(frames) < 2:
+        raise AudioError(f"{m.path or 'array'}: {len(frames)} usable beat(s) in "
+                         f"{m.duration:.1f} s; a dance needs at least two beats")
+    return m, n_frames, frames
+
+
+def choose_style(bundle: Bundle, key_motions: Sequence[Any], genre: str | None = None,
+                 style_clip: Any = None) -> tuple[Any, str | None]:
+    """The style vector S of a generation and the genre it stands for.
+
+    From ``style_clip`` ("dance like this") if given, else from ``genre``, else from the genre
+    the walk's key motions were seen in most (the graph's majority vote). ``(None, genre)``
+    when the bundle's interpolators use no style.
+    """
+    if bundle.style is None or not bundle.top_model.config.use_style:
+        return None, genre
+    if style_clip is not None:
+        clip = style_clip.joints if isinstance(style_clip, Dance) else np.asarray(style_clip)
+        return bundle.style.style_from_clip(clip), bundle.style.classify(clip)
+    if genre is None:
+        genre = _majority_genre(bundle.graph, key_motions) or bundle.style.genres[0]
+    return bundle.style.style_for_genre(genre), genre
+
+
+def finish_joints(joints: np.ndarray, rigid: bool = True) -> np.ndarray:
+    """Decoded joints -> a dance's joints: rigid SMPL-24 bones (optional), feet on the floor.
+
+    See :func:`rdkit_dance.skeleton.rigid_bones` and :func:`rdkit_dance.motion.feet_on_floor`.
+    """
+    if rigid:
+        joints = rigid_bones(joints)
+    return feet_on_floor(joints)
+
+
+def dance_from_codes(joints: np.ndarray, music: Any, key_frames: np.ndarray,
+                     top_codes: np.ndarray | None, bottom_codes: np.ndarray | None,
+                     genre: str | None, seed: int, meta: Mapping[str, Any]) -> Dance:
+    """The :class:`Dance` a generator returns, with the fields every dance file carries."""
+    return Dance(joints=joints, fps=FPS, music=str(music.path) if music.path else None,
+                 beat_frames=music.beat_frames, key_frames=key_frames, top_codes=top_codes,
+                 bottom_codes=bottom_codes, genre=genre, seed=seed,
+                 name=Path(music.path).stem if music.path else "generated",
+                 meta={"tempo": float(music.tempo), "duration_s": float(music.duration),
+                       **meta})
+
+
+def _majority_genre(graph, nodes):  # TEMPORARY until TransitionGraph.majority_genre lands
+    if hasattr(graph, "majority_genre"):
+        return graph.majority_genre(nodes)
+    counts: dict[str, int] = {}
+    for node in nodes:
+        for g, c in graph.g.nodes[node].get("genres", {}).items():
+            counts[g] = counts.get(g, 0) + c
+    return max(sorted(counts), key=counts.get) if counts else None
+
+
+def _decode(tokenizer, top_codes, bottom_codes, n_frames, chunk_top=256, margin_top=8):
+    # TEMPORARY until Tokenizer.decode_codes lands
+    if hasattr(tokenizer, "decode_codes"):
+        return tokenizer.decode_codes(top_codes, bottom_codes, n_frames)
     import torch
 
     from .motion import from_root_relative
+    from .skeleton import TOP_RATE
     top = np.asarray(top_codes, dtype=np.int64)
     bottom = np.asarray(bottom_codes, dtype=np.int64)
     n_top = len(top)
@@ -184,12 +175,14 @@ def decode_codes(tokenizer: Any, top_codes: np.ndarray, bottom_codes: np.ndarray
     return from_root_relative(rel, vel, np.zeros(3), fps=FPS).astype(np.float32)
 
 
+# -- the pipeline ----------------------------------------------------------------------------
+
 def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: Any = None,
              pinned: Mapping[int, Any] | None = None, bundle: Bundle | str | Path | None = None,
              temperature: float = 1.0, no_repeat: bool = True, interp_temperature: float = 0.0,
              dead_end: str = "nearest", max_duration: float | None = None,
              rigid: bool = True) -> Dance:
-    """Make a dance for a piece of music (SPEC sections 1 and 7).
+    """Make a dance for a piece of music (the paper's figure 1).
 
     Parameters
     ----------
@@ -200,7 +193,7 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         Restrict the walk to key motions seen in this genre and use its mean style. Default:
         any genre, with the mean style of the genre the walk visits most.
     seed : int
-        Same inputs and seed -> the same dance, bitwise on CPU.
+        Same inputs, seed and torch thread count -> the same dance, bitwise on CPU.
     style_clip : Dance or np.ndarray [shape=(T, 24, 3)], optional
         "Dance like this": take the style vector from a reference clip instead of the genre.
     pinned : dict of int -> (int, int), optional
@@ -218,7 +211,7 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
     max_duration : float, optional
         Use only the first seconds of the music.
     rigid : bool
-        Give the decoded joints fixed SMPL-24 bone lengths (:func:`rigid_bones`).
+        Give the decoded joints fixed SMPL-24 bone lengths (:func:`finish_joints`).
 
     Returns
     -------
@@ -229,14 +222,13 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
 
     Raises
     ------
-    rdkit_dance.audio.AudioError
+    rdkit_dance.errors.AudioError
         Missing, corrupt or silent music, or fewer than two beats.
-    rdkit_dance.graph.GraphError / rdkit_dance.style.StyleError
+    rdkit_dance.errors.GraphError / rdkit_dance.errors.StyleError
         Unknown genre.
     """
     import torch
 
-    from .audio import AudioError, Music, load_music
     from .graph import tokenizer_code_vectors, walk
     from .interpolator import interpolate_dance
 
@@ -246,15 +238,9 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         bundle = load_bundle(bundle)
     timings["load_models"] = time.perf_counter() - t0
 
-    # 1. Music -> beat frames (60 fps).
+    # 1. Music -> beat frames (60 fps) -> key frames.
     t = time.perf_counter()
-    m = music if isinstance(music, Music) else load_music(music, fps=FPS, max_duration=max_duration)
-    n_frames = int(round(m.duration * FPS))
-    frames = beat_key_frames(m.beat_frames, n_frames)
-    name = m.path or "array"
-    if len(frames) < 2:
-        raise AudioError(f"{name}: {len(frames)} usable beat(s) in {m.duration:.1f} s; "
-                         "a dance needs at least two beats")
+    m, n_frames, frames = music_key_frames(music, max_duration=max_duration)
     timings["beats"] = time.perf_counter() - t
 
     # 2. Walk the transition graph: one key motion per beat.
@@ -268,21 +254,7 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
 
     # 3. Style vector, then top and bottom codes between the key motions.
     t = time.perf_counter()
-    style = None
-    style_genre = genre
-    if bundle.style is not None and bundle.top_model.config.use_style:
-        if style_clip is not None:
-            clip = style_clip.joints if isinstance(style_clip, Dance) else np.asarray(style_clip)
-            style = bundle.style.style_from_clip(clip)
-            style_genre = bundle.style.classify(clip)
-        else:
-            if style_genre is None:
-                counts: dict[str, int] = {}
-                for node in path.nodes:
-                    for g, c in bundle.graph.g.nodes[node].get("genres", {}).items():
-                        counts[g] = counts.get(g, 0) + c
-                style_genre = max(sorted(counts), key=counts.get) if counts else bundle.style.genres[0]
-            style = bundle.style.style_for_genre(style_genre)
+    style, style_genre = choose_style(bundle, path.nodes, genre, style_clip)
     torch.manual_seed(seed)
     top, bottom = interpolate_dance(bundle.top_model, bundle.bottom_model, frames,
                                     list(path.nodes), n_frames, style=style,
@@ -290,23 +262,17 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
                                     seed=seed if interp_temperature > 0 else None)
     timings["interpolate"] = time.perf_counter() - t
 
-    # 4. Codes -> joints, root path from the velocity decoder, rigid bones, feet on the floor.
+    # 4. Codes -> joints (root path from the velocity decoder), rigid bones, feet on the floor.
     t = time.perf_counter()
-    joints = decode_codes(bundle.tokenizer, top, bottom, n_frames)
-    if rigid:
-        joints = rigid_bones(joints)
-    joints = feet_on_floor(joints)
+    joints = finish_joints(_decode(bundle.tokenizer, top, bottom, n_frames), rigid)
     timings["decode"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
 
-    return Dance(joints=joints, fps=FPS, music=str(m.path) if m.path else None,
-                 beat_frames=m.beat_frames, key_frames=frames, top_codes=top,
-                 bottom_codes=bottom, genre=genre or style_genre, seed=seed,
-                 name=Path(m.path).stem if m.path else "generated",
-                 meta={"tempo": float(m.tempo), "duration_s": float(m.duration),
-                       "walk": [[s.beat, list(s.node), s.how] for s in path.log],
-                       "timings_s": timings, "bundle": str(bundle.path) if bundle.path else None,
-                       "style_genre": style_genre})
+    return dance_from_codes(joints, m, frames, top, bottom, genre or style_genre, seed,
+                            {"walk": [[s.beat, list(s.node), s.how] for s in path.log],
+                             "timings_s": timings,
+                             "bundle": str(bundle.path) if bundle.path else None,
+                             "style_genre": style_genre})
 
 
 def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", seed: int = 0,
@@ -331,7 +297,8 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     from . import __version__
     from .datasets import load_corpus
     from .graph import build_graph_from_corpus
-    from .interpolator_train import train_interpolator
+    from .interpolator_train import train_interpolator  # TEMPORARY: moves to .train
+    from .style import train_style  # TEMPORARY: moves to .train
     from .train import train_tokenizer
     from .vqvae import Tokenizer
 
@@ -354,7 +321,6 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     t = time.perf_counter()
     kw = {} if interpolator_steps is None else {"steps": interpolator_steps}
     if style_steps is not None:
-        from .style import train_style
         train_style(data_dir, out / "interpolator" / "style", preset=preset, seed=seed,
                     steps=style_steps, resume=resume, progress=progress)
         kw["style_dir"] = out / "interpolator" / "style"
@@ -381,33 +347,6 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     return out
 
 
-# -- command line ----------------------------------------------------------------------------
-
-def _parse_pins(items: list[str] | None) -> dict[int, tuple[int, int]] | None:
-    """``BEAT:TOP,BOTTOM`` strings -> ``{beat: (top, bottom)}``."""
-    if not items:
-        return None
-    pins = {}
-    for item in items:
-        try:
-            beat, node = item.split(":")
-            top, bottom = node.split(",")
-            pins[int(beat)] = (int(top), int(bottom))
-        except ValueError:
-            raise ValueError(f"--pin {item!r}: expected BEAT:TOP,BOTTOM, e.g. 4:12,301") from None
-    return pins
-
-
-def _check_outputs(*paths: Path | None) -> None:
-    """Refuse before any work if an output folder cannot be written."""
-    for p in paths:
-        if p is None:
-            continue
-        parent = Path(p).resolve().parent
-        if parent.exists() and not os.access(parent, os.W_OK):
-            raise PermissionError(f"{parent}: not writable")
-
-
 def export(dance: Dance, npz: Path | None = None, bvh: Path | None = None,
            video: Path | None = None, gif: Path | None = None, music: Path | str | None = None,
            size: tuple[int, int] = (640, 480), video_fps: int = 30, progress: bool = False) -> dict:
@@ -425,122 +364,3 @@ def export(dance: Dance, npz: Path | None = None, bvh: Path | None = None,
         if gif:
             out["gif"] = write_gif(dance, gif, progress=progress)
     return out
-
-
-def _cmd_generate(args: Any) -> int:
-    out = Path(args.out)
-    if out.suffix.lower() != ".npz":
-        raise ValueError(f"--out {out}: the dance file must end in .npz")
-    _check_outputs(out, args.bvh, args.video)
-    music = Path(args.music)
-    if not music.is_file():
-        raise FileNotFoundError(f"{music}: no such music file")
-    dance = generate(music, genre=args.genre, seed=args.seed, bundle=args.models,
-                     pinned=_parse_pins(args.pin), temperature=args.temperature,
-                     max_duration=args.max_duration)
-    files = export(dance, npz=out, bvh=args.bvh and Path(args.bvh),
-                   video=args.video and Path(args.video), music=music,
-                   progress=not args.quiet)
-    t = dance.meta["timings_s"]
-    print(f"{dance.duration:.1f} s dance, {len(dance.key_frames)} key motions, genre "
-          f"{dance.genre}, seed {dance.seed}; generated in {t['total']:.2f} s")
-    for kind, p in files.items():
-        print(f"  {kind:5s} {p}")
-    return 0
-
-
-def _cmd_demo(args: Any) -> int:
-    t0 = time.perf_counter()
-    out = Path(args.out)
-    _check_outputs(out / "x")
-    clip = sample_clip()
-    music = clip.music
-    dance = generate(music, genre=clip.genre, seed=args.seed, bundle=args.models)
-    out.mkdir(parents=True, exist_ok=True)
-    files = export(dance, npz=out / "demo_dance.npz", bvh=out / "demo_dance.bvh",
-                   video=out / "demo_dance.mp4", music=music, progress=not args.quiet)
-    print(f"rdkit-dance demo: a {dance.duration:.1f} s {dance.genre} dance for {music.name} "
-          f"({len(dance.key_frames)} beats) in {time.perf_counter() - t0:.1f} s")
-    for kind, p in files.items():
-        print(f"  {kind:5s} {p}")
-    return 0
-
-
-def _cmd_render(args: Any) -> int:
-    from .formats import load_dance
-    dance = load_dance(args.dance, fps=FPS)
-    video = Path(args.video) if args.video else None
-    gif = Path(args.gif) if args.gif else None
-    bvh = Path(args.bvh) if args.bvh else None
-    if not (video or gif or bvh):
-        video = Path(args.dance).with_suffix(".mp4")
-    _check_outputs(video, gif, bvh)
-    music = args.music or (dance.music if dance.music and Path(dance.music).is_file() else None)
-    files = export(dance, bvh=bvh, video=video, gif=gif, music=music,
-                   size=(args.width, args.height), progress=not args.quiet)
-    for kind, p in files.items():
-        print(f"  {kind:5s} {p}")
-    return 0
-
-
-def register_cli(sub: Any) -> None:
-    """``demo``, ``generate`` and ``render``."""
-    p = sub.add_parser("demo", help="make a dance for a bundled track (video + BVH)",
-                       description="Generate a dance for a bundled music track with the bundled "
-                                   "tiny models; writes demo_dance.npz, .mp4 (with music), .bvh.")
-    p.add_argument("--out", default="rdkit_dance_demo", help="output folder (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--models", default=None, help="bundle folder (default: the bundled one)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_demo)
-
-    p = sub.add_parser("generate", help="make a dance for a music file",
-                       description="Music (wav/mp3/ogg/flac) -> dance .npz, optionally BVH and MP4.")
-    p.add_argument("music")
-    p.add_argument("--out", required=True, help="dance file to write (.npz)")
-    p.add_argument("--genre", default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--bvh", default=None, help="also write a BVH file")
-    p.add_argument("--video", default=None, help="also write an MP4 with the music")
-    p.add_argument("--models", default=None, help="bundle folder (default: the bundled one)")
-    p.add_argument("--pin", action="append", metavar="BEAT:TOP,BOTTOM",
-                   help="fix a key motion on a beat (repeatable)")
-    p.add_argument("--temperature", type=float, default=1.0, help="graph-walk temperature")
-    p.add_argument("--max-duration", type=float, default=None, help="use only the first seconds")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_generate)
-
-    p = sub.add_parser("render", help="video/GIF/BVH of an existing dance file",
-                       description="Render a dance file (.npz, .bvh, AIST++ .pkl) to MP4/GIF/BVH.")
-    p.add_argument("dance")
-    p.add_argument("--video", default=None, help="MP4 to write (default: beside the dance)")
-    p.add_argument("--gif", default=None)
-    p.add_argument("--bvh", default=None)
-    p.add_argument("--music", default=None, help="music to mux (default: the dance's own)")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd_render)
-
-
-def register_train_cli(train_sub: Any) -> None:
-    """``rdkit-dance train all``."""
-    p = train_sub.add_parser("all", help="train every model and write a bundle",
-                             description="Tokenizer -> graph -> style encoder -> interpolators, "
-                                         "into one bundle folder.")
-    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
-    p.add_argument("--out", required=True, help="bundle folder to write")
-    p.add_argument("--preset", default="tiny", choices=["tiny", "paper"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--tokenizer-steps", type=int, default=None)
-    p.add_argument("--interpolator-steps", type=int, default=None)
-    p.add_argument("--no-resume", action="store_true")
-
-    def run(args: Any) -> int:
-        path = train_all(args.data, args.out, preset=args.preset, seed=args.seed,
-                         tokenizer_steps=args.tokenizer_steps,
-                         interpolator_steps=args.interpolator_steps, resume=not args.no_resume)
-        m = json.loads((path / "manifest.json").read_text())
-        print(f"bundle written to {path}; training seconds: {m['training_seconds']}")
-        return 0
-    p.set_defaults(func=run)

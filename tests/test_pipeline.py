@@ -16,8 +16,11 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from rdkit_dance import load_dance  # noqa: E402
-from rdkit_dance.pipeline import (BundleError, _parse_pins, beat_key_frames, decode_codes,  # noqa: E402
-                                  feet_on_floor, generate, load_bundle, rigid_bones, train_all)
+from rdkit_dance.commands import parse_pin  # noqa: E402
+from rdkit_dance.motion import feet_on_floor  # noqa: E402
+from rdkit_dance.pipeline import (BundleError, beat_key_frames, generate, load_bundle,  # noqa: E402
+                                  train_all)
+from rdkit_dance.skeleton import rigid_bones  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -113,9 +116,9 @@ def test_helpers():
     out = feet_on_floor(j)
     assert out[..., 1].min() >= 0 and out[:140, 0, 1].max() < 0.05
     assert out[155, 0, 1] > 0.2  # the jump stays a jump
-    assert _parse_pins(["3:1,2"]) == {3: (1, 2)}
+    assert parse_pin("3:1,2") == (3, (1, 2))
     with pytest.raises(ValueError, match="expected BEAT:TOP,BOTTOM"):
-        _parse_pins(["3-1"])
+        parse_pin("3-1")
 
 
 def test_rigid_bones():
