@@ -29,7 +29,7 @@ _TEMPO = {"breaking": 110.0, "house": 125.0, "popping": 105.0, "waltz": 100.0}
 
 def time_corpus() -> None:
     import rdkit_dance.synth_music as sm
-    import rdkit_dance.synth as sy
+    import rdkit_dance.synth.corpus as sy   # make_corpus calls the synth_dance it imported
     # Import scipy.signal (used by the drum synth) once, outside the timing.
     sm.synth_music("house", 120, n_beats=2)
     spent = {"music": 0.0, "dances": 0.0}
