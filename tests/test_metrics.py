@@ -640,7 +640,6 @@ def test_evaluate_beats_and_inputs():
 # ==== command line ====
 def _cli(monkeypatch, argv):
     from rdkit_dance import cli
-    monkeypatch.setattr(cli, "_COMMAND_MODULES", ["rdkit_dance.metrics"])
     return cli.main(argv)
 
 

@@ -1,0 +1,247 @@
+"""Everything at once: :func:`evaluate` scores generated dances against ground truth, and the
+``rdkit-dance evaluate`` command reads them from files.
+
+:func:`evaluate` extracts the features (:mod:`.features`) of both sets and takes FID, Dist,
+BAS (with its chance level) and PFC (:mod:`.scores`); :func:`format_table` prints the result
+as published tables show it, with a ground-truth row. Command registration imports nothing
+heavy: dances are read when the command runs, and librosa (through
+:func:`rdkit_dance.audio.load_music`) only when ``--music`` asks for beats to be tracked.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import MetricsError, MetricsWarning, MotionError
+from ..motion import Dance, validate_joints
+from ..skeleton import FPS, NUM_JOINTS
+from .features import geometric_features, kinetic_features
+from .scores import (beat_align_chance, beat_align_score, constant_features, diversity, fid,
+                     pfc)
+
+__all__ = ["evaluate", "format_table", "register_cli"]
+
+
+# -- input ----------------------------------------------------------------------------------------
+def _as_dances(items: Sequence[Any], what: str) -> list[Dance]:
+    if isinstance(items, (Dance, np.ndarray)):
+        raise MetricsError(f"{what}: expected a list of dances, got a single "
+                           f"{type(items).__name__}")
+    out = []
+    for k, item in enumerate(items):
+        if isinstance(item, Dance):
+            d = item
+        else:
+            d = Dance(joints=validate_joints(item, num_joints=NUM_JOINTS, name=f"{what}[{k}]"),
+                      name=f"{what}[{k}]")
+        if d.num_joints != NUM_JOINTS:
+            raise MotionError(f"{d.name or f'{what}[{k}]'}: expected {NUM_JOINTS} joints, "
+                              f"got {d.num_joints}")
+        out.append(d.resample(FPS) if abs(d.fps - FPS) > 1e-9 else d)
+    if len(out) < 2:
+        raise MetricsError(f"{what}: {len(out)} dance(s); FID and diversity need at least 2 "
+                           "(published AIST++ tables use the 40 test dances)")
+    return out
+
+
+def _bas_pair(dances: list[Dance], beats: Sequence[Any] | None, n_trials: int,
+              seed: int) -> tuple[float | None, float | None]:
+    scores, chance = [], []
+    for k, d in enumerate(dances):
+        b = beats[k] if beats is not None else d.beat_frames
+        if b is None:
+            continue
+        scores.append(beat_align_score(d, b))
+        chance.append(beat_align_chance(d, b, n_trials=n_trials, seed=seed + k))
+    if not scores:
+        return None, None
+    return float(np.mean(scores)), float(np.mean(chance))
+
+
+def evaluate(pred_dances: Sequence[Any], gt_dances: Sequence[Any],
+             music_beats: Sequence[Any] | None = None, corrected: bool = False,
+             n_trials: int = 100, seed: int = 0, drop_constant: bool = False) -> dict[str, Any]:
+    """All metrics (``docs/metrics.md``) for a set of generated dances against ground truth.
+
+    Parameters
+    ----------
+    pred_dances, gt_dances : sequences of Dance or np.ndarray [shape=(T, 24, 3)]
+        At least 2 each (arrays are taken as 60 fps; Dances at other rates are resampled).
+    music_beats : sequence of array-like of int, optional
+        Music beat frames (60 fps) for each generated dance, in order. ``None`` uses each
+        Dance's ``beat_frames``; dances without beats are left out of BAS.
+    corrected : bool
+        Use the corrected kinetic and geometric features instead of the reference ones.
+    n_trials, seed : int
+        For the chance baseline (:func:`beat_align_chance`).
+    drop_constant : bool
+        Leave the features that are constant over the ground truth out of FID and Dist
+        (:func:`~rdkit_dance.metrics.normalize`) instead of dividing them by 1e-10 as the
+        published code does. Which ones they are is reported either way.
+
+    Returns
+    -------
+    dict
+        ``FID_k, FID_g, Dist_k, Dist_g, BAS, BAS_chance, PFC`` for the generated dances (BAS
+        and BAS_chance ``None`` without beats), ``n_pred``, ``n_gt``, ``corrected``, ``gt``:
+        the same diversity, BAS and PFC figures for the ground truth (Dist over GT-normalised
+        GT features), as published tables show a ground-truth row; ``constant_features``:
+        ``{"kinetic": [...], "geometric": [...]}``, the indices of the features constant over
+        the ground truth, and ``drop_constant``: whether they were left out.
+    """
+    pred = _as_dances(pred_dances, "pred_dances")
+    gt = _as_dances(gt_dances, "gt_dances")
+    if music_beats is not None and len(music_beats) != len(pred):
+        raise MetricsError(f"music_beats has {len(music_beats)} entries for {len(pred)} "
+                           "generated dances")
+    kp = np.stack([kinetic_features(d, corrected=corrected) for d in pred])
+    kg = np.stack([kinetic_features(d, corrected=corrected) for d in gt])
+    gp = np.stack([geometric_features(d, corrected=corrected) for d in pred])
+    gg = np.stack([geometric_features(d, corrected=corrected) for d in gt])
+    bas, bas_chance = _bas_pair(pred, music_beats, n_trials, seed)
+    gt_bas, gt_chance = _bas_pair(gt, None, n_trials, seed)
+    drop = bool(drop_constant)
+    return {
+        "FID_k": fid(kp, kg, drop_constant=drop), "FID_g": fid(gp, gg, drop_constant=drop),
+        "Dist_k": diversity(kp, kg, drop_constant=drop),
+        "Dist_g": diversity(gp, gg, drop_constant=drop),
+        "BAS": bas, "BAS_chance": bas_chance,
+        "PFC": float(np.mean([pfc(d) for d in pred])),
+        "n_pred": len(pred), "n_gt": len(gt), "corrected": bool(corrected),
+        "gt": {"Dist_k": diversity(kg, kg, drop_constant=drop),
+               "Dist_g": diversity(gg, gg, drop_constant=drop),
+               "BAS": gt_bas, "BAS_chance": gt_chance,
+               "PFC": float(np.mean([pfc(d) for d in gt]))},
+        "constant_features": {"kinetic": np.flatnonzero(constant_features(kg)).tolist(),
+                              "geometric": np.flatnonzero(constant_features(gg)).tolist()},
+        "drop_constant": drop,
+    }
+
+
+_COLUMNS = ("FID_k", "FID_g", "Dist_k", "Dist_g", "BAS", "BAS_chance", "PFC")
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The result of :func:`evaluate` as an aligned text table (rows: generated, ground truth)."""
+    def cell(v: Any, col: str) -> str:
+        if v is None:
+            return "-"
+        if abs(v) >= 1e6:
+            return f"{v:.3g}"
+        return f"{v:.3f}" if col.startswith("BAS") else f"{v:.2f}"
+
+    rows = [("pred", result), ("gt", result.get("gt", {}))]
+    cells = [[cell(r.get(c), c) for c in _COLUMNS] for _, r in rows]
+    widths = [max([len(c), 8] + [len(row[k]) for row in cells]) for k, c in enumerate(_COLUMNS)]
+    name_w = max(len(label) for label, _ in rows)
+    lines = [" " * name_w + "  " + "  ".join(c.rjust(w) for c, w in zip(_COLUMNS, widths))]
+    for (label, _), row in zip(rows, cells):
+        lines.append(label.ljust(name_w) + "  " + "  ".join(x.rjust(w)
+                                                            for x, w in zip(row, widths)))
+    lines.append(f"({result['n_pred']} generated, {result['n_gt']} ground-truth dances; "
+                 f"{'corrected' if result.get('corrected') else 'reference'} features; "
+                 "FID/Dist in GT-std units, BAS in [0, 1], PFC x 1e4 at 30 fps)")
+    const = result.get("constant_features") or {}
+    if result.get("drop_constant") and any(const.values()):
+        lines.append("(left out of FID/Dist, constant over the ground truth: " + "; ".join(
+            f"{kind} {idx}" for kind, idx in const.items() if idx) + ")")
+    return "\n".join(lines)
+
+
+# -- files and the command line ---------------------------------------------------------------------
+def _expand(paths: Sequence[str], what: str, patterns: Sequence[str]) -> list[Path]:
+    out: list[Path] = []
+    for s in paths:
+        p = Path(s)
+        if p.is_dir():
+            found = sorted(f for pat in patterns for f in p.glob(pat))
+            if not found:
+                raise FileNotFoundError(f"{what} {p}: no {' / '.join(patterns)} files in it")
+            out.extend(found)
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise FileNotFoundError(f"{what} {p}: no such file or directory")
+    return out
+
+
+def _load_dances(paths: Sequence[str], what: str) -> list[Dance]:
+    from ..formats import load_dance
+    return [load_dance(f, fps=FPS) for f in _expand(paths, what, ["*.npz"])]
+
+
+def _beats_from_audio(path: Path) -> np.ndarray:
+    """Music beat frames (60 fps) of an audio file, via ``rdkit_dance.audio.load_music``."""
+    try:
+        from ..audio import load_music  # librosa, only when beats are tracked
+    except ImportError:
+        raise MetricsError(f"--music {path}: rdkit_dance.audio.load_music is not available; "
+                           "use dances with beat_frames instead") from None
+    music = load_music(path)
+    frames = getattr(music, "beat_frames", None)
+    if frames is None and getattr(music, "beat_times", None) is not None:
+        frames = np.round(np.asarray(music.beat_times) * FPS)
+    if frames is None:
+        raise MetricsError(f"--music {path}: the loaded music has no beat_frames/beat_times")
+    return np.asarray(frames, dtype=np.int64)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    pred = _load_dances(args.pred, "--pred")
+    gt = _load_dances(args.gt, "--gt")
+    beats = None
+    if args.music:
+        music = _expand(args.music, "--music", ["*.wav", "*.mp3", "*.ogg", "*.flac"])
+        if len(music) != len(pred):
+            raise MetricsError(f"--music: {len(music)} audio files for {len(pred)} generated "
+                               "dances (give one per dance, in the same order)")
+        beats = [_beats_from_audio(m) for m in music]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MetricsWarning)
+        result = evaluate(pred, gt, music_beats=beats, corrected=args.corrected,
+                          n_trials=args.trials, seed=args.seed,
+                          drop_constant=args.drop_constant)
+    for w in caught:  # anything but our own warnings is shown as Python would
+        if not issubclass(w.category, MetricsWarning):
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    for msg in dict.fromkeys(str(w.message) for w in caught
+                             if issubclass(w.category, MetricsWarning)):
+        print(f"rdkit-dance evaluate: warning: {msg}", file=sys.stderr)
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(format_table(result))
+    return 0
+
+
+def register_cli(subparsers: Any) -> None:
+    """Add ``rdkit-dance evaluate``."""
+    p = subparsers.add_parser(
+        "evaluate", help="FID_k, FID_g, Dist_k, Dist_g, BAS and PFC of generated dances",
+        description="Compare generated dances with ground truth using the AIST++/Bailando "
+                    "metrics (docs/metrics.md). A directory means all *.npz files in it.")
+    p.add_argument("--pred", nargs="+", required=True, metavar="DIR_OR_FILE",
+                   help="generated dances (.npz files or directories of them)")
+    p.add_argument("--gt", nargs="+", required=True, metavar="DIR_OR_FILE",
+                   help="ground-truth dances (.npz files or directories of them)")
+    p.add_argument("--music", nargs="+", metavar="DIR_OR_FILE",
+                   help="audio, one per generated dance in the same order, for the music "
+                        "beats (default: the dances' own beat_frames)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--corrected", action="store_true",
+                   help="use the corrected kinetic/geometric features (not comparable with "
+                        "published tables)")
+    p.add_argument("--trials", type=int, default=100,
+                   help="random beat sets for the BAS chance baseline (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the chance baseline")
+    p.add_argument("--drop-constant", action="store_true",
+                   help="leave features that are constant over the ground truth out of FID "
+                        "and Dist (the published code divides them by 1e-10)")
+    p.set_defaults(func=_cmd_evaluate)
