@@ -27,8 +27,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from .interpolator import (BOTTOM_RATE, METRICS_FILE, RATIO, TOP_RATE, InterpolatorConfig,
-                           InterpolatorError, PoseInterpolator, decode_spans, span_loss)
+from .interpolator import (METRICS_FILE, InterpolatorConfig, InterpolatorError, PoseInterpolator,
+                           decode_spans, span_loss)
+from .skeleton import BOTTOM_RATE, CODE_RATIO as RATIO, TOP_RATE
 
 __all__ = ["CodedClip", "spans_from_codes", "evaluate_spans", "train_on_codes",
            "clip_beat_frames", "code_corpus", "train_interpolator", "register_train_cli"]
