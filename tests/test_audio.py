@@ -10,10 +10,10 @@ import pytest
 
 sf = pytest.importorskip("soundfile")
 
-from rdkit_dance import audio  # noqa: E402
-from rdkit_dance.audio import (AudioError, BeatConfig, Music, beat_f_measure,  # noqa: E402
-                               beat_frames, beat_track, load_audio, load_music,
-                               onset_envelope, pulse_clarity)
+from rdkit_dance.audio import (AudioError, BeatConfig, Music, OnsetStream,  # noqa: E402
+                               beat_f_measure, beat_frames, beat_track, load_audio,
+                               load_music, onset_envelope, pulse_clarity, stream_audio)
+from rdkit_dance.audio.io import ffmpeg_exe  # noqa: E402
 from rdkit_dance.synth_music import STYLES, synth_music, write_audio  # noqa: E402
 
 SR = 22050
@@ -90,7 +90,7 @@ def test_max_duration(files):
 
 
 def test_ffmpeg_fallback_for_formats_libsndfile_lacks(tmp_path, files, track):
-    exe = audio._ffmpeg_exe()
+    exe = ffmpeg_exe()
     if exe is None:
         pytest.skip("no ffmpeg binary (imageio-ffmpeg not installed)")
     m4a = tmp_path / "t.m4a"
@@ -101,17 +101,26 @@ def test_ffmpeg_fallback_for_formats_libsndfile_lacks(tmp_path, files, track):
     assert beat_f_measure(track.beat_times, load_music(m4a).beat_times).f_measure >= 0.9
 
 
-def test_streaming_in_small_blocks_gives_the_same(files, monkeypatch):
+def test_streaming_in_small_blocks_gives_the_same(files):
     whole = load_music(files[44100])
-    monkeypatch.setattr(audio, "_BLOCK_SECONDS", 0.37)
-    blocks = load_music(files[44100])
-    np.testing.assert_allclose(blocks.onset_env, whole.onset_env, rtol=1e-3, atol=1e-3)
-    np.testing.assert_allclose(blocks.beat_times, whole.beat_times)
+    # The same file read in 0.37 s blocks (resampled block by block) and fed to the onset
+    # envelope piece by piece gives the envelope load_music computed from 30 s blocks.
+    st = OnsetStream(SR, BeatConfig())
+    parts = []
+    for b in stream_audio(files[44100], sr=SR, block_seconds=0.37):
+        st.feed(b[:, 0])
+        parts.append(b[:, 0])
+    env, times = st.finish()
+    np.testing.assert_allclose(env, whole.onset_env, rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(times, whole.onset_times)
+    np.testing.assert_allclose(np.concatenate(parts), whole.y, atol=1e-4)
+    _, beats = beat_track(np.concatenate(parts), SR)
+    np.testing.assert_allclose(beats, whole.beat_times, atol=0.012)
 
 
 def test_onset_envelope_block_independent(track):
     env, times = onset_envelope(track.y, SR)
-    st = audio._OnsetStream(SR, BeatConfig())
+    st = OnsetStream(SR, BeatConfig())
     rng = np.random.default_rng(0)
     i = 0
     while i < len(track.y):                      # ragged blocks, some shorter than a hop

@@ -1,0 +1,185 @@
+"""Music with its beats: :func:`load_music` reads (or takes) audio and tracks its beats.
+
+:class:`Music` holds the samples (up to ``keep_audio`` seconds), the onset envelope, the tempo
+and the beats in seconds and in motion frames: what the pipeline needs from music (paper
+section 2: one key motion per beat).
+
+Not here: reading files (:mod:`rdkit_dance.audio.io`), the beat tracker
+(:mod:`rdkit_dance.audio.beats`).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AudioError
+from .beats import beat_frames, track_envelope
+from .io import BLOCK_SECONDS, check_audio_file, resample, stream_audio
+from .onset import DEFAULT_CONFIG, BeatConfig, OnsetStream
+
+__all__ = ["Music", "load_music"]
+
+
+@dataclass
+class Music:
+    """A piece of music with its beats.
+
+    Attributes
+    ----------
+    path : str or None
+        Where it came from (None for an array).
+    y : np.ndarray [shape=(n,), float32] or None
+        Mono samples at ``sr``; None for audio longer than ``keep_audio`` seconds (read it
+        again from ``path`` if needed).
+    sr : int
+        Sample rate, Hz.
+    duration : float
+        Seconds.
+    beat_times : np.ndarray [shape=(K,), float64]
+        Beats, seconds.
+    beat_frames : np.ndarray [shape=(K,), int64]
+        Beats as motion frames at ``fps``, ``round(fps * t)``.
+    tempo : float
+        Beats per minute (0 if no beat was found and that was allowed).
+    onset_env : np.ndarray [shape=(m,), float32]
+        Onset strength.
+    onset_times : np.ndarray [shape=(m,), float64]
+        Its times, seconds.
+    fps : float
+        Motion frame rate the beat frames refer to.
+    """
+
+    path: str | None
+    y: np.ndarray | None
+    sr: int
+    duration: float
+    beat_times: np.ndarray
+    beat_frames: np.ndarray
+    tempo: float
+    onset_env: np.ndarray
+    onset_times: np.ndarray
+    fps: float = 60.0
+
+    @property
+    def n_beats(self) -> int:
+        return len(self.beat_times)
+
+    @property
+    def n_frames(self) -> int:
+        """Motion frames the music spans at ``fps``."""
+        return int(round(self.duration * self.fps))
+
+    def __repr__(self) -> str:
+        src = self.path or "array"
+        return (f"Music({src!r}, {self.duration:.2f} s, {self.tempo:.1f} BPM, "
+                f"{self.n_beats} beats, sr={self.sr})")
+
+    def to_json(self) -> dict:
+        """Plain-data summary (for ``rdkit-dance beats --json``)."""
+        return {"music": self.path, "duration": round(self.duration, 6), "sr": self.sr,
+                "tempo": round(self.tempo, 3), "fps": self.fps,
+                "beat_times": [round(float(t), 6) for t in self.beat_times],
+                "beat_frames": [int(f) for f in self.beat_frames]}
+
+
+def load_music(source: str | Path | np.ndarray | tuple, sr: int = 22050, fps: float = 60.0,
+               max_duration: float | None = None, config: BeatConfig = DEFAULT_CONFIG,
+               allow_no_beats: bool = False, keep_audio: float | None = 600.0) -> Music:
+    """Load music and find its beats.
+
+    Parameters
+    ----------
+    source : str, Path, np.ndarray or (np.ndarray, int)
+        An audio file, mono samples at ``sr``, or a ``(samples, their_sr)`` pair (resampled
+        to ``sr``). Any object with ``y`` and ``sr`` attributes (a
+        :class:`~rdkit_dance.synth_music.SynthTrack`) works too.
+    sr : int
+        Analysis sample rate, Hz.
+    fps : float
+        Motion frame rate for ``beat_frames``.
+    max_duration : float, optional
+        Use at most this many seconds from the start.
+    config : BeatConfig
+        Onset and tracker settings.
+    allow_no_beats : bool
+        On silence or beatless sound return a Music with no beats and tempo 0 instead of
+        raising.
+    keep_audio : float or None
+        Keep the samples in ``Music.y`` only up to this many seconds (``None``: always). Files
+        are streamed, so an hour of music needs memory only for its onset envelope.
+
+    Returns
+    -------
+    Music
+
+    Raises
+    ------
+    AudioError
+        Bad file, too short, silence / no detectable beat (see :func:`beat_track`).
+    """
+    if not isinstance(sr, (int, np.integer)) or sr <= 0:
+        raise AudioError(f"sr must be a positive integer (Hz), got {sr!r}")
+    if fps <= 0:
+        raise AudioError(f"fps must be positive, got {fps!r}")
+    sr = int(sr)
+    if hasattr(source, "y") and hasattr(source, "sr"):
+        source = (source.y, source.sr)
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        check_audio_file(path)
+        name = str(path)
+        blocks = stream_audio(path, sr, True, max_duration)
+        st = OnsetStream(sr, config)
+        kept: list[np.ndarray] | None = []
+        finite = True
+        for b in blocks:
+            b = b[:, 0]
+            finite = finite and bool(np.all(np.isfinite(b)))
+            if not finite:
+                raise AudioError(f"{name}: corrupt audio (NaN or inf samples)")
+            st.feed(b)
+            if kept is not None:
+                kept.append(b)
+                if keep_audio is not None and st.n_samples > keep_audio * sr:
+                    kept = None                  # too long to keep: drop what we have
+        n = st.n_samples
+        y = np.concatenate(kept) if kept else (np.zeros(0, np.float32) if kept == [] else None)
+        if n == 0:
+            raise AudioError(f"{name}: audio file is empty (0 samples)")
+    else:
+        name, path = "audio", None
+        if isinstance(source, tuple):
+            if len(source) != 2:
+                raise AudioError("pass samples as an array or a (samples, sr) pair")
+            y, sr_in = np.asarray(source[0], np.float32), int(source[1])
+        else:
+            y, sr_in = np.asarray(source, np.float32), sr
+        if y.ndim == 2:                       # (channels, n), librosa's layout
+            y = y.mean(axis=0)
+        if y.ndim != 1:
+            raise AudioError(f"audio samples must be (n,) or (channels, n), got {y.shape}")
+        if len(y) == 0:
+            raise AudioError("audio is empty (0 samples)")
+        if not np.all(np.isfinite(y)):
+            raise AudioError("audio samples contain NaN or inf")
+        if max_duration is not None:
+            y = y[: int(round(max_duration * sr_in))]
+        if sr_in != sr:
+            y = resample(y, sr_in, sr)
+        st = OnsetStream(sr, config)
+        block = int(BLOCK_SECONDS * sr)
+        for i in range(0, len(y), block):
+            st.feed(y[i:i + block])
+        n = len(y)
+        if keep_audio is not None and n > keep_audio * sr:
+            y = None
+    peak = st.peak
+    env, times = st.finish()
+    duration = n / sr
+    tempo, bt = track_envelope(env, times, sr, config, name, duration, peak, allow_no_beats)
+    return Music(path=str(path) if path is not None else None, y=y, sr=sr, duration=duration,
+                 beat_times=bt, beat_frames=beat_frames(bt, fps), tempo=tempo,
+                 onset_env=env, onset_times=times, fps=float(fps))

@@ -1,0 +1,206 @@
+"""The onset envelope: how much new sound starts in each 11.6 ms, and its settings.
+
+- :class:`BeatConfig`: settings of the onset envelope and of the beat tracker
+  (:mod:`rdkit_dance.audio.beats`), with the measured reasons for each default.
+- :class:`OnsetStream`: spectral-flux onset strength (librosa's ``onset_strength`` recipe)
+  fed block by block, so an hour of audio costs a few MB and gives the same frames as the
+  whole.
+- :func:`onset_envelope`: the same on an array.
+
+Not here: reading files (:mod:`rdkit_dance.audio.io`), tempo and beats
+(:mod:`rdkit_dance.audio.beats`). librosa and scipy are imported inside the functions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import AudioError
+from .io import BLOCK_SECONDS
+
+__all__ = ["BeatConfig", "DEFAULT_CONFIG", "OnsetStream", "onset_envelope"]
+
+
+# ----------------------------------------------------------------------------- configuration
+
+@dataclass(frozen=True)
+class BeatConfig:
+    """Settings of the onset envelope and beat tracker.
+
+    The defaults were chosen by measuring on the procedural tracks of
+    :mod:`rdkit_dance.synth_music` (4 styles x 80-160 BPM, ``benchmarks/bench_beats.py``);
+    the reasons are in ``docs/music.md``.
+
+    Attributes
+    ----------
+    hop_length : int
+        Samples between onset-envelope frames (256 at 22050 Hz = 11.6 ms). librosa's default
+        512 quantises tempo and beat positions twice as coarsely.
+    n_fft : int
+        STFT window, samples (1024 = 46 ms). Shorter windows localise onsets better.
+    n_mels : int
+        Mel bands the spectral flux is averaged over.
+    start_bpm, std_bpm : float
+        Centre (BPM) and width (octaves) of librosa's log-normal tempo prior.
+    tempo_range : (float, float) or None
+        If given, tempos outside it are ruled out (BPM). ``None`` keeps librosa's prior only.
+    tightness : float
+        How strictly the tracker keeps to the tempo (librosa's default 100).
+    floor_db : float
+        Spectral floor below full scale, dB; quieter detail is ignored (librosa uses 80 dB
+        below the loudest frame; a fixed full-scale reference lets us work block by block).
+    min_pulse : float
+        Smallest :func:`pulse_clarity` at the beat period (0..1) that counts as a beat;
+        below it the audio has "no detectable beat". Noise, steady tones and randomly
+        timed hits measured below 0.1, the procedural tracks 0.5-0.7.
+    min_onset : float
+        Smallest median onset strength at the beats found (dB per band); a steady tone
+        measured 0.03, the procedural tracks 20-30, with loud white noise added about 3.
+    log_gain : float or None
+        ``None``: log power in dB with the ``floor_db`` floor (librosa's recipe). A number
+        ``g``: ``10 log10(1 + g P / P_full_scale)`` instead, linear below about
+        ``-10 log10(g)`` dBFS, which keeps noise fluctuations in quiet bands out of the
+        flux: far more robust to hiss (F 0.99 instead of 0.84 with white noise at -20 dB,
+        ``g = 1000``) but it made octave errors on 11 % of the clean benchmark tracks, so
+        it is not the default.
+    local_tempo_after : float
+        Audio longer than this (seconds) gets a tempo per ``tempo_block`` seconds instead of
+        one for the whole: an hour-long mix changes tempo, a song does not (and one tempo
+        per song is the more robust choice there).
+    tempo_block : float
+        Block length for the local tempo (and for computing the tempogram piecewise),
+        seconds.
+    """
+
+    hop_length: int = 256
+    n_fft: int = 1024
+    n_mels: int = 64
+    start_bpm: float = 120.0
+    std_bpm: float = 1.0
+    tempo_range: tuple[float, float] | None = None
+    tightness: float = 100.0
+    floor_db: float = 80.0
+    min_pulse: float = 0.1
+    min_onset: float = 1.0
+    log_gain: float | None = None
+    local_tempo_after: float = 600.0
+    tempo_block: float = 30.0
+
+    @property
+    def time_offset(self) -> float:
+        """Where an onset sits relative to the start of the frame whose flux peaks, in
+        samples: three quarters of a window. As the window slides forward an onset enters
+        at its right edge, and the Hann weight rises fastest a quarter window right of the
+        centre, so that frame sees the biggest increase. (librosa's ``center=True`` puts
+        the onset at the centre plus half a window: beats on our tracks came out
+        16-20 ms late with its defaults.)"""
+        return 0.75 * self.n_fft
+
+
+DEFAULT_CONFIG = BeatConfig()
+
+
+# ----------------------------------------------------------------------------- onset envelope
+
+class OnsetStream:
+    """Spectral-flux onset strength, fed block by block; the same frames as on the whole.
+
+    ``OnsetStream(sr, config)``, then :meth:`feed` mono blocks of any length, then
+    :meth:`finish` for ``(env, times)`` as :func:`onset_envelope` returns them.
+
+    Frame ``k`` is the window starting at sample ``k * hop - pad`` (the signal is preceded by
+    ``pad = n_fft`` zeros so an onset at t = 0 can still be found). Its value is the mean over
+    mel bands of the positive increase in log power (dB, floored ``floor_db`` below full
+    scale) from frame ``k - 1``: librosa's ``onset_strength`` recipe.
+    """
+
+    def __init__(self, sr: int, cfg: BeatConfig):
+        import librosa
+        self.sr, self.cfg = sr, cfg
+        self.hop, self.n_fft = cfg.hop_length, cfg.n_fft
+        if self.n_fft < self.hop:
+            raise ValueError(f"n_fft ({self.n_fft}) must be at least hop_length ({self.hop})")
+        # Unnormalised triangles (peak 1): a full-scale sine at a band centre has mel power
+        # about (n_fft / 4)^2, which fixes the dB reference for the floor.
+        self.mel = librosa.filters.mel(sr=sr, n_fft=self.n_fft, n_mels=cfg.n_mels,
+                                       norm=None).astype(np.float32)
+        self.window = np.hanning(self.n_fft + 1)[:-1].astype(np.float32)
+        ref_db = 20.0 * np.log10(self.n_fft / 4.0)
+        self.amin = np.float32(10.0 ** ((ref_db - cfg.floor_db) / 10.0))
+        self.ref_power = np.float32(10.0 ** (ref_db / 10.0))
+        self.pad = self.n_fft
+        self.buf = np.zeros(self.pad, np.float32)
+        self.prev: np.ndarray | None = None
+        self.out: list[np.ndarray] = []
+        self.n_samples = 0
+        self.peak = 0.0
+
+    def feed(self, x: np.ndarray) -> None:
+        """Add the next mono samples (any length, float32)."""
+        x = np.asarray(x, np.float32).reshape(-1)
+        if len(x):
+            self.peak = max(self.peak, float(np.max(np.abs(x))))
+        self.n_samples += len(x)
+        self.buf = np.concatenate([self.buf, x])
+        if len(self.buf) < self.n_fft:
+            return
+        n_frames = 1 + (len(self.buf) - self.n_fft) // self.hop
+        from scipy.fft import rfft
+        view = np.lib.stride_tricks.sliding_window_view(self.buf, self.n_fft)
+        frames = view[::self.hop][:n_frames]
+        spec = rfft(frames * self.window, axis=1)
+        power = (spec.real ** 2 + spec.imag ** 2).astype(np.float32)
+        mel = power @ self.mel.T                                           # (n_frames, n_mels)
+        if self.cfg.log_gain is None:
+            db = 10.0 * np.log10(np.maximum(mel, self.amin))
+        else:
+            db = 10.0 * np.log10(1.0 + self.cfg.log_gain * mel / self.ref_power)
+        prev = db[:1] if self.prev is None else self.prev                  # flux 0 at frame 0
+        diff = np.diff(np.concatenate([prev, db]), axis=0)
+        self.out.append(np.maximum(diff, 0.0).mean(axis=1).astype(np.float32))
+        self.prev = db[-1:]
+        self.buf = self.buf[n_frames * self.hop:]
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        """Flush the last (zero-padded) frames; return (envelope, times in seconds)."""
+        self.feed(np.zeros(self.n_fft, np.float32))
+        self.n_samples -= self.n_fft
+        env = np.concatenate(self.out) if self.out else np.zeros(0, np.float32)
+        times = (np.arange(len(env)) * self.hop - self.pad + self.cfg.time_offset) / self.sr
+        keep = (times >= 0) & (times <= self.n_samples / self.sr)
+        # Frames are kept whole: the envelope index <-> time relation stays linear.
+        first = int(np.argmax(keep)) if keep.any() else 0
+        last = len(keep) - int(np.argmax(keep[::-1])) if keep.any() else 0
+        return env[first:last], times[first:last]
+
+
+def onset_envelope(y: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Onset strength of a mono signal.
+
+    Parameters
+    ----------
+    y : np.ndarray [shape=(n,)]
+        Mono samples.
+    sr : int
+        Sample rate, Hz.
+    config : BeatConfig
+        ``hop_length``, ``n_fft``, ``n_mels``, ``floor_db``.
+
+    Returns
+    -------
+    env : np.ndarray [shape=(m,), float32]
+        Onset strength (mean positive dB increase per mel band), about ``sr / hop_length``
+        values per second.
+    times : np.ndarray [shape=(m,), float64]
+        Time of each value, seconds (already corrected by ``config.time_offset``).
+    """
+    y = np.asarray(y, dtype=np.float32)
+    if y.ndim != 1:
+        raise AudioError(f"onset_envelope wants mono samples (n,), got shape {y.shape}")
+    st = OnsetStream(int(sr), config)
+    block = int(BLOCK_SECONDS * sr)
+    for i in range(0, len(y), block):
+        st.feed(y[i:i + block])
+    return st.finish()
