@@ -20,7 +20,7 @@ _COMMAND_MODULES = [
     "rdkit_dance.audio",
     "rdkit_dance.metrics",
     "rdkit_dance.graph",
-    "rdkit_dance.train",
+    "rdkit_dance.train.cli",
     "rdkit_dance.datasets",
     "rdkit_dance.tables",
 ]

@@ -14,7 +14,6 @@ from rdkit_dance import cli  # noqa: E402
 from rdkit_dance.checkpoint import CheckpointError  # noqa: E402
 from rdkit_dance.datasets import Clip, load_corpus, write_corpus  # noqa: E402
 from rdkit_dance.motion import Dance  # noqa: E402
-from rdkit_dance.skeleton import forward_kinematics  # noqa: E402
 from rdkit_dance.train import (MotionWindows, Stage, fit, tokenizer_stages,  # noqa: E402
                                train_tokenizer)
 from rdkit_dance.vqvae import Tokenizer, TokenizerConfig  # noqa: E402
@@ -24,27 +23,14 @@ torch.set_num_threads(1)
 SMALL = dict(channels=16, k_top=8, k_bottom=16, window=32, batch_size=4)
 
 
-def motion(n_frames: int, seed: int) -> np.ndarray:
-    """Smoothly varying random poses through forward kinematics, (T, 24, 3)."""
-    rng = np.random.default_rng(seed)
-    n_keys = n_frames // 15 + 2
-    keys = rng.normal(0.0, 0.3, (n_keys, 24, 3))
-    t = np.linspace(0, n_keys - 1, n_frames)
-    i0 = np.minimum(t.astype(int), n_keys - 2)
-    w = (t - i0)[:, None, None]
-    poses = (1 - w) * keys[i0] + w * keys[i0 + 1]
-    trans = np.stack([np.linspace(0, 1, n_frames), np.zeros(n_frames), np.zeros(n_frames)], -1)
-    return forward_kinematics(poses, trans).astype(np.float32)
-
-
 @pytest.fixture(scope="module")
-def corpus_dir(tmp_path_factory):
+def corpus_dir(tmp_path_factory, make_motion):
     root = tmp_path_factory.mktemp("corpus")
     clips = []
     for i in range(6):
         name = f"clip{i}"
         genre = "house" if i % 2 else "waltz"
-        Dance(motion(96 + 16 * i, seed=i), genre=genre).save(root / f"{name}.npz")
+        Dance(make_motion(96 + 16 * i, seed=i), genre=genre).save(root / f"{name}.npz")
         clips.append(Clip(name, root / f"{name}.npz", None, genre, "test" if i >= 4 else "train"))
     write_corpus(root, clips)
     return root
@@ -54,7 +40,7 @@ def _weights(tok: Tokenizer) -> dict:
     return {k: v.clone() for k, v in tok.model.state_dict().items()}
 
 
-def test_train_tokenizer_outputs(corpus_dir, tmp_path):
+def test_train_tokenizer_outputs(corpus_dir, tmp_path, make_motion):
     m = train_tokenizer(corpus_dir, tmp_path, steps=12, progress=False, **SMALL)
     for f in ("tokenizer.pt", "metrics.json", "train_state.pt"):
         assert (tmp_path / f).is_file()
@@ -70,7 +56,7 @@ def test_train_tokenizer_outputs(corpus_dir, tmp_path):
     assert [h["stage"] for h in m["history"]][0] == "top" and m["history"][-1]["stage"] == "bottom"
     assert len(m["per_joint_m"]) == 24 and m["per_joint_m"][0] == 0.0
     tok = Tokenizer.load(tmp_path)
-    assert tok.config.channels == 16 and tok.encode(motion(40, 9))[0].shape == (3,)
+    assert tok.config.channels == 16 and tok.encode(make_motion(40, 9))[0].shape == (3,)
 
 
 def test_same_seed_same_tokenizer_and_resume_continues_exactly(corpus_dir, tmp_path):

@@ -9,8 +9,9 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from rdkit_dance.checkpoint import CheckpointError, load_checkpoint, save_checkpoint  # noqa: E402
-from rdkit_dance.motion import MotionError, to_root_relative  # noqa: E402
-from rdkit_dance.skeleton import forward_kinematics  # noqa: E402
+from rdkit_dance.datasets import load_corpus, sample_corpus_path, samples_dir  # noqa: E402
+from rdkit_dance.motion import MotionError, from_root_relative, to_root_relative  # noqa: E402
+from rdkit_dance.skeleton import BOTTOM_RATE, CODE_RATIO, TOP_RATE  # noqa: E402
 from rdkit_dance.vqvae import (MotionVQVAE, Quantizer, Tokenizer, TokenizerConfig,  # noqa: E402
                                code_usage, reconstruction_loss)
 
@@ -20,33 +21,18 @@ torch.set_num_threads(1)
 SMALL = dict(channels=16, k_top=8, k_bottom=16, window=32, batch_size=4)
 
 
-def motion(n_frames: int, seed: int = 0) -> np.ndarray:
-    """Smoothly varying random poses through forward kinematics, walking forward, (T, 24, 3)."""
-    rng = np.random.default_rng(seed)
-    n_keys = max(2, n_frames // 15 + 2)
-    keys = rng.normal(0.0, 0.3, (n_keys, 24, 3))
-    t = np.linspace(0, n_keys - 1, n_frames)
-    i0 = np.minimum(t.astype(int), n_keys - 2)
-    w = (t - i0)[:, None, None]
-    w = w * w * (3 - 2 * w)
-    poses = (1 - w) * keys[i0] + w * keys[i0 + 1]
-    trans = np.stack([np.linspace(0, 0.01 * n_frames, n_frames), np.zeros(n_frames),
-                      0.1 * np.sin(np.arange(n_frames) / 20)], -1)
-    return forward_kinematics(poses, trans).astype(np.float32)
-
-
 @pytest.fixture(scope="module")
-def tok() -> Tokenizer:
+def tok(make_motion) -> Tokenizer:
     t = Tokenizer.create(TokenizerConfig.preset("tiny", **SMALL), seed=0)
-    clip = motion(200)
+    clip = make_motion(200)
     rel, vel, _ = to_root_relative(clip)
     t.model.set_statistics(rel.reshape(len(rel), -1), vel)
     return t
 
 
 @pytest.mark.parametrize("n_frames", [16, 17, 100, 240, 333])
-def test_shapes_for_many_lengths(tok, n_frames):
-    j = motion(n_frames, seed=n_frames)
+def test_shapes_for_many_lengths(tok, n_frames, make_motion):
+    j = make_motion(n_frames, seed=n_frames)
     top, bottom = tok.encode(j)
     assert top.shape == (math.ceil(n_frames / 16),) and bottom.shape == (math.ceil(n_frames / 4),)
     assert top.dtype == np.int64 and 0 <= top.min() and top.max() < tok.k_top
@@ -59,11 +45,11 @@ def test_shapes_for_many_lengths(tok, n_frames):
     np.testing.assert_array_equal(exact, out[:n_frames]) if n_frames % 4 == 0 else None
 
 
-def test_length_not_multiple_of_16_is_edge_padded(tok):
+def test_length_not_multiple_of_16_is_edge_padded(tok, make_motion):
     # Documented behaviour: pad by repeating the last frame to a multiple of 16, encode, and
     # drop the codes of the padding. So a 40-frame clip codes like its 48-frame edge-padded
     # version, cut to ceil(40/16) = 3 top and ceil(40/4) = 10 bottom codes.
-    j = motion(40, seed=3)
+    j = make_motion(40, seed=3)
     padded = np.concatenate([j, np.repeat(j[-1:], 8, axis=0)])
     top, bottom = tok.encode(j)
     top_p, bottom_p = tok.encode(padded)
@@ -71,8 +57,8 @@ def test_length_not_multiple_of_16_is_edge_padded(tok):
     np.testing.assert_array_equal(bottom, bottom_p[:10])
 
 
-def test_encode_decode_deterministic_and_batched_equals_single(tok):
-    clips = [motion(n, seed=n) for n in (16, 50, 64, 64, 130)]
+def test_encode_decode_deterministic_and_batched_equals_single(tok, make_motion):
+    clips = [make_motion(n, seed=n) for n in (16, 50, 64, 64, 130)]
     a = [tok.encode(c) for c in clips]
     b = tok.encode_many(clips)
     for (t1, b1), (t2, b2) in zip(a, b):
@@ -84,8 +70,8 @@ def test_encode_decode_deterministic_and_batched_equals_single(tok):
     np.testing.assert_allclose(d1, d2, atol=1e-5)
 
 
-def test_decode_start_and_floor(tok):
-    top, bottom = tok.encode(motion(64))
+def test_decode_start_and_floor(tok, make_motion):
+    top, bottom = tok.encode(make_motion(64))
     start = np.array([1.0, 0.9, -2.0], dtype=np.float32)
     j = tok.decode(top, bottom, start=start)
     np.testing.assert_allclose(j[0, 0], start, atol=1e-6)
@@ -147,11 +133,11 @@ def test_reconstruction_loss_terms():
     assert reconstruction_loss(a, b, 0.8, 0.9, "l2") < reconstruction_loss(a, b, 0.8, 0.9, "l1")
 
 
-def test_tiny_overfit_loss_falls():
+def test_tiny_overfit_loss_falls(make_motion):
     torch.manual_seed(0)
     cfg = TokenizerConfig.preset("tiny", **SMALL)
     model = MotionVQVAE(cfg)
-    j = motion(128, seed=1)
+    j = make_motion(128, seed=1)
     rel, vel, _ = to_root_relative(j)
     model.set_statistics(rel.reshape(128, -1), vel)
     x = torch.as_tensor(rel.reshape(4, 32, -1))
@@ -181,11 +167,11 @@ def test_tiny_overfit_loss_falls():
     assert model.vq_top.frozen and not model.vq_bottom.frozen
 
 
-def test_save_load_round_trip(tok, tmp_path):
+def test_save_load_round_trip(tok, tmp_path, make_motion):
     tok.save(tmp_path)
     back = Tokenizer.load(tmp_path)
     assert back.config == tok.config
-    j = motion(90, seed=5)
+    j = make_motion(90, seed=5)
     t1, b1 = tok.encode(j)
     t2, b2 = back.encode(j)
     np.testing.assert_array_equal(t1, t2)
@@ -214,16 +200,16 @@ def test_load_errors(tok, tmp_path):
         Tokenizer.load(tmp_path / "mixed")
 
 
-def test_bad_inputs(tok):
+def test_bad_inputs(tok, make_motion):
     with pytest.raises(MotionError, match="expected 24 joints"):
         tok.encode(np.zeros((32, 23, 3)))
-    bad = motion(32)
+    bad = make_motion(32)
     bad[7, 3, 1] = np.nan
     with pytest.raises(MotionError, match="NaN/inf values, first at frame 7"):
         tok.encode(bad, name="clip.npz")
     with pytest.raises(MotionError, match="15 frames is shorter than one top code"):
-        tok.encode(motion(15))
-    top, bottom = tok.encode(motion(64))
+        tok.encode(make_motion(15))
+    top, bottom = tok.encode(make_motion(64))
     with pytest.raises(ValueError, match="do not fit"):
         tok.decode(top[:2], bottom)
     with pytest.raises(ValueError, match="bottom codes must be in 0..15"):
@@ -240,10 +226,10 @@ def test_decode_code_gallery_shapes(tok):
     assert pose.shape == (4, 24, 3) and np.allclose(pose[:, 0], 0.0)
 
 
-def test_single_level_ablation():
+def test_single_level_ablation(make_motion):
     t = Tokenizer.create(TokenizerConfig.preset("tiny", levels=1, **SMALL))
     assert t.k_top == 1 and not hasattr(t.model, "vq_top")
-    top, bottom = t.encode(motion(50))
+    top, bottom = t.encode(make_motion(50))
     assert (top == 0).all() and len(top) == 4 and len(bottom) == 13
     assert t.decode(top, bottom).shape == (52, 24, 3)
     with pytest.raises(ValueError, match="no top codes"):
@@ -266,8 +252,8 @@ def test_config_presets_and_validation():
         TokenizerConfig(levels=3)
 
 
-def test_decode_top_and_codebooks(tok):
-    j = motion(70, seed=2)
+def test_decode_top_and_codebooks(tok, make_motion):
+    j = make_motion(70, seed=2)
     top, bottom = tok.encode(j)
     coarse = tok.decode_top(top, start=j[0, 0], n_frames=70)
     assert coarse.shape == (70, 24, 3) and np.allclose(coarse[0, 0], j[0, 0], atol=1e-6)
@@ -294,3 +280,117 @@ def test_older_checkpoint_without_stage1_decoder_copy_still_loads(tok, tmp_path)
     save_checkpoint(tmp_path / "tokenizer.pt", "tokenizer", tok.config, {"model": state})
     with pytest.raises(CheckpointError, match="1 missing tensors, e.g. 'dec_motion.0.weight'"):
         Tokenizer.load(tmp_path)
+
+
+# -- chunked decoding ----------------------------------------------------------------------------
+
+def chunked_reference(tok: Tokenizer, top, bottom, n_frames: int, chunk_top: int,
+                      margin_top: int) -> np.ndarray:
+    """The chunked decoding ``pipeline.decode_codes`` did before it moved into the tokenizer,
+    written out independently: decode overlapping windows, keep the middles, integrate once."""
+    top, bottom = np.asarray(top, np.int64), np.asarray(bottom, np.int64)
+    n = len(top)
+    bottom = np.concatenate([bottom, np.full(CODE_RATIO * n - len(bottom), bottom[-1])])
+    rels, vels = [], []
+    for a in range(0, n, chunk_top):
+        b = min(n, a + chunk_top)
+        lo, hi = max(0, a - margin_top), min(n, b + margin_top)
+        rel, vel = tok.model.decode(torch.as_tensor(top[lo:hi][None]),
+                                    torch.as_tensor(bottom[CODE_RATIO * lo:CODE_RATIO * hi][None]))
+        s = TOP_RATE * (a - lo)
+        rels.append(rel[0, s:s + TOP_RATE * (b - a)].numpy())
+        vels.append(vel[0, s:s + TOP_RATE * (b - a)].numpy())
+    rel = np.concatenate(rels)[:n_frames].reshape(n_frames, -1, 3).astype(np.float32)
+    vel = np.concatenate(vels)[:n_frames]
+    return from_root_relative(rel, vel, np.zeros(3), fps=tok.fps).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def bundled() -> Tokenizer:
+    return Tokenizer.load(samples_dir() / "bundle" / "tokenizer")
+
+
+def random_codes(tok: Tokenizer, n_top: int, short: int = 0, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    return (rng.integers(0, tok.k_top, n_top),
+            rng.integers(0, tok.k_bottom, CODE_RATIO * n_top - short))
+
+
+@pytest.mark.parametrize("n_top, chunk_top, margin_top", [(600, 256, 8), (100, 37, 5),
+                                                          (20, 256, 8)])
+def test_decode_chunked_is_the_pipeline_algorithm_bitwise(bundled, n_top, chunk_top, margin_top):
+    top, bottom = random_codes(bundled, n_top, short=3, seed=n_top)
+    n_frames = TOP_RATE * n_top - 5
+    got = bundled.decode_chunked(top, bottom, start=np.zeros(3), n_frames=n_frames,
+                                 chunk_top=chunk_top, margin_top=margin_top)
+    want = chunked_reference(bundled, top, bottom, n_frames, chunk_top, margin_top)
+    assert got.dtype == np.float32 and got.shape == (n_frames, 24, 3)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_decode_chunked_is_decode_within_one_chunk_and_close_across_chunks(tok, make_motion):
+    j = make_motion(200, seed=4)
+    top, bottom = tok.encode(j)
+    # one chunk: exactly decode, floor lift and start included
+    np.testing.assert_array_equal(tok.decode_chunked(top, bottom), tok.decode(top, bottom))
+    np.testing.assert_array_equal(tok.decode_chunked(top, bottom, start=j[0, 0], n_frames=200),
+                                  tok.decode(top, bottom, start=j[0, 0], n_frames=200))
+    # many chunks: the margins give the convolutions their context back
+    long_top, long_bottom = random_codes(tok, 60, seed=1)
+    whole = tok.decode(long_top, long_bottom, start=np.zeros(3))
+    near = tok.decode_chunked(long_top, long_bottom, start=np.zeros(3), chunk_top=7,
+                              margin_top=4)
+    np.testing.assert_allclose(near, whole, atol=1e-4)
+    blind = tok.decode_chunked(long_top, long_bottom, start=np.zeros(3), chunk_top=7,
+                               margin_top=0)
+    assert np.abs(blind - whole).max() > 1e-3     # without margins the seams show
+
+
+def test_decode_chunked_checks_its_codes(tok):
+    top, bottom = random_codes(tok, 10)
+    with pytest.raises(ValueError, match="do not fit"):
+        tok.decode_chunked(top[:8], bottom)
+    with pytest.raises(ValueError, match="bottom codes must be in 0..15"):
+        tok.decode_chunked(top, bottom + tok.k_bottom)
+    with pytest.raises(ValueError, match="top codes must be in 0..7"):
+        tok.decode_chunked(top - tok.k_top, bottom)
+    with pytest.raises(ValueError, match="no bottom codes"):
+        tok.decode_chunked([], [])
+    with pytest.raises(ValueError, match="n_frames must be in 1..160"):
+        tok.decode_chunked(top, bottom, n_frames=161)
+    with pytest.raises(ValueError, match="chunk_top >= 1"):
+        tok.decode_chunked(top, bottom, chunk_top=0)
+
+
+# -- features: what eq. 1 quantises --------------------------------------------------------------
+
+def nearest_code(z: np.ndarray, codebook: np.ndarray) -> np.ndarray:
+    """Eq. 1: the index of the code vector nearest to each row of ``z`` (squared distance)."""
+    return np.argmin(((z[:, None, :] - codebook[None]) ** 2).sum(-1), axis=1)
+
+
+def test_features_nearest_code_is_encode(tok, make_motion):
+    for n in (16, 70, 333):
+        j = make_motion(n, seed=n)
+        top, bottom = tok.encode(j)
+        z_top, z_bottom = tok.features(j)
+        assert z_top.shape == (math.ceil(n / TOP_RATE), 16) and z_top.dtype == np.float32
+        assert z_bottom.shape == (math.ceil(n / BOTTOM_RATE), 16)
+        np.testing.assert_array_equal(nearest_code(z_top, tok.codebook("top")), top)
+        np.testing.assert_array_equal(nearest_code(z_bottom, tok.codebook("bottom")), bottom)
+    single = Tokenizer.create(TokenizerConfig.preset("tiny", levels=1, **SMALL))
+    z_top, z_bottom = single.features(make_motion(50))
+    assert z_top.shape == (4, 16) and not z_top.any()
+    np.testing.assert_array_equal(nearest_code(z_bottom, single.codebook("bottom")),
+                                  single.encode(make_motion(50))[1])
+    with pytest.raises(MotionError, match="shorter than one top code"):
+        tok.features(make_motion(15))
+
+
+def test_features_nearest_code_is_encode_on_the_bundle(bundled):
+    for clip in load_corpus(sample_corpus_path()).clips[:3]:
+        joints = clip.load_dance(fps=bundled.fps).joints
+        top, bottom = bundled.encode(joints)
+        z_top, z_bottom = bundled.features(joints)
+        np.testing.assert_array_equal(nearest_code(z_top, bundled.codebook("top")), top)
+        np.testing.assert_array_equal(nearest_code(z_bottom, bundled.codebook("bottom")), bottom)

@@ -5,7 +5,8 @@
                        :func:`distributed_context`: resumable atomic checkpoints, DDP
 ``train/tokenizer.py`` :func:`train_tokenizer`, :func:`tokenizer_stages`,
                        :func:`evaluate_tokenizer`, :class:`MotionWindows` (paper 2.1)
-``train/cli.py``       ``rdkit-dance train tokenizer|style|interpolator|all`` (torch-free)
+``train/cli.py``       ``rdkit-dance train tokenizer|style|interpolator|all`` (torch-free;
+                       not imported here: the recipes it calls import this package)
 =====================  =====================================================================
 
 Every module here imports torch inside its functions: ``import rdkit_dance.train`` and
@@ -14,10 +15,9 @@ building the command line stay light. The models themselves live with their conc
 """
 from __future__ import annotations
 
-from .cli import register_cli
 from .loop import STATE_FILE, Stage, TrainInterrupted, TrainResult, distributed_context, fit
 from .tokenizer import MotionWindows, evaluate_tokenizer, tokenizer_stages, train_tokenizer
 
 __all__ = ["Stage", "TrainResult", "fit", "distributed_context", "TrainInterrupted",
            "STATE_FILE", "MotionWindows", "train_tokenizer", "tokenizer_stages",
-           "evaluate_tokenizer", "register_cli"]
+           "evaluate_tokenizer"]

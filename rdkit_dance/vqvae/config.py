@@ -1,0 +1,106 @@
+"""The tokenizer's configuration: :class:`TokenizerConfig` and its named :data:`PRESETS`.
+
+A frozen dataclass stored in every checkpoint (so a tokenizer always knows how it was made),
+with the package's one preset idiom (:mod:`rdkit_dance.presets`): ``tiny`` trains on 2 CPU
+cores in minutes, ``paper`` has the sizes of the paper's section 3.1. Each preset's measured
+reason is in the comment above the table.
+
+Not here: the network (:mod:`rdkit_dance.vqvae.network`) and its training
+(:mod:`rdkit_dance.train.tokenizer`). Only the standard library and the skeleton's facts are
+imported.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..presets import pick_preset
+from ..skeleton import FPS, NUM_JOINTS, TOP_RATE
+
+__all__ = ["TokenizerConfig", "PRESETS"]
+
+
+@dataclass(frozen=True)
+class TokenizerConfig:
+    """Sizes and training settings of the tokenizer; stored in every checkpoint.
+
+    Use a preset: ``TokenizerConfig.preset("tiny")`` (CPU, minutes) or ``"paper"`` (the
+    paper's sizes, GPU). Override fields with keyword arguments.
+    """
+
+    name: str = "tiny"
+    channels: int = 64            # C, per-level feature width (paper: 512)
+    code_dim: int = 0             # width of the codes; 0 = C (paper). Smaller = factorised codes
+    k_top: int = 64               # top codebook size (paper: 256)
+    k_bottom: int = 512           # bottom codebook size (paper: 512)
+    levels: int = 2               # 2 = VQ-VAE-2; 1 = single-level VQ-VAE ablation (Table 2)
+    depth: int = 1                # residual blocks after every ×2 resampling
+    num_joints: int = NUM_JOINTS
+    fps: int = FPS
+    # loss, eq. 2-3
+    alpha: float = 0.8            # weight of the velocity (first difference) term
+    beta: float = 0.9             # weight of the acceleration (second difference) term
+    omega: float = 0.15           # commitment weight
+    vel_weight: float = 0.3       # weight of the velocity-decoder loss L_rec(V, V_D)
+    rec_loss: str = "smooth_l1"   # |.| of eq. 3: 'l1', 'smooth_l1' (Huber, as Bailando) or 'l2'
+    # codebook options beyond the paper
+    ema: bool = True
+    ema_decay: float = 0.99
+    restart: bool = True
+    restart_threshold: float = 0.1  # EMA count (vectors per batch) below which a code is dead
+    # training
+    window: int = 64              # frames per training window (a multiple of TOP_RATE)
+    batch_size: int = 32
+    lr: float = 2e-3
+    steps_top: int = 800          # stage 1; a single-level model trains one stage of
+    steps_bottom: int = 1600      # steps_top + steps_bottom steps (the same budget)
+    grad_clip: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.levels not in (1, 2):
+            raise ValueError(f"levels must be 1 or 2, got {self.levels}")
+        if self.window % TOP_RATE or self.window < TOP_RATE:
+            raise ValueError(f"window must be a positive multiple of {TOP_RATE} frames, "
+                             f"got {self.window}")
+        if self.rec_loss not in ("l1", "smooth_l1", "l2"):
+            raise ValueError(f"rec_loss must be 'l1', 'smooth_l1' or 'l2', got {self.rec_loss!r}")
+        for f in ("channels", "k_top", "k_bottom", "batch_size", "num_joints"):
+            if getattr(self, f) < 1:
+                raise ValueError(f"{f} must be positive, got {getattr(self, f)}")
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> "TokenizerConfig":
+        """A named preset (``'tiny'`` or ``'paper'``) with some fields overridden.
+
+        Raises
+        ------
+        ValueError
+            An unknown preset name or field.
+        """
+        return pick_preset(PRESETS, name, overrides, "tokenizer")
+
+    @property
+    def steps(self) -> int:
+        """Total training steps (both stages; the one stage of a single-level model)."""
+        return self.steps_top + self.steps_bottom
+
+
+#: ``tiny`` (the field defaults): trains on 2 CPU cores in about two minutes (docs/tokenizer.md).
+#: C = 64 instead of 512. K_top = 64 instead of 256: the sample corpus has ~1,400 top vectors
+#: (16 clips x 24 s / 16 frames), too few to use 256 codes; K_bottom stays 512 (5,800
+#: vectors; 256 codes gave 3.2 cm held-out MPJPE, 512 gave 2.8 cm). lr 2e-3 with a cosine
+#: decay instead of the paper's 1e-5: we train 2,400 steps, not two GPU-days, and a small
+#: network with Adam and clipped gradients is stable at that rate. Huber loss and a velocity-
+#: decoder weight of 0.3 lowered MPJPE in 300-step trials (L1 7.6 cm, Huber 5.6, L2 6.1;
+#: weight 1 -> 0.3: 5.6 -> 5.1 cm at the same velocity error). Dead codes restart below an
+#: EMA count of 0.1 (unused for ~10 batches): with 512 codes and ~500 bottom vectors a batch,
+#: Jukebox's 1.0 restarts codes that are merely rare.
+#: ``paper``: section 3.1 of the paper: C = 512, K_top = 256, K_bottom = 512, 300-frame
+#: windows (we use 240, a multiple of 16), batch 64, Adam lr 1e-5, velocity loss weight 1.
+#: The paper gives no step count; 10^5 per stage is our estimate of its 2 GPU-days.
+PRESETS: dict[str, TokenizerConfig] = {
+    "tiny": TokenizerConfig(),
+    "paper": TokenizerConfig(name="paper", channels=512, k_top=256, k_bottom=512, depth=2,
+                             window=240, batch_size=64, lr=1e-5, vel_weight=1.0,
+                             restart_threshold=1.0, steps_top=100_000, steps_bottom=100_000),
+}
