@@ -11,15 +11,15 @@ genre land close together, so
   (computed once at the end of training and stored in the checkpoint), and
 * :meth:`StyleEncoder.style_from_clip` gives S of any reference clip ("dance like this").
 
-Held-out genre accuracy (per window and per whole clip) goes to ``metrics.json``.
-
 Shapes: ``joints`` (T, 24, 3) metres at 60 fps; S (dim,) float32.
+
+Here: :class:`StyleConfig` and its :data:`PRESETS`, :func:`style_features`,
+:class:`StyleEncoder`, :func:`load_style`. Not here: the training, with held-out genre
+accuracy (per window and per whole clip) in ``metrics.json``, is
+:func:`rdkit_dance.train.style.train_style` (``rdkit-dance train style``).
 """
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -28,13 +28,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from .checkpoint import CheckpointError, load_checkpoint, load_weights, save_checkpoint
-from .motion import validate_joints
-from .skeleton import FPS, NUM_JOINTS
+from .checkpoint import load_checkpoint, load_weights, save_checkpoint
 from .errors import StyleError
+from .motion import validate_joints
+from .presets import pick_preset
+from .skeleton import FPS, NUM_JOINTS
 
-__all__ = ["StyleConfig", "StyleEncoder", "StyleError", "train_style", "load_style",
-           "style_features", "register_train_cli"]
+__all__ = ["StyleConfig", "PRESETS", "StyleEncoder", "StyleError", "load_style",
+           "style_features", "MODEL_FILE", "METRICS_FILE", "N_FEATURES"]
 
 CHECKPOINT_KIND = "style"
 #: File names inside a style folder.
@@ -97,18 +98,28 @@ class StyleConfig:
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> "StyleConfig":
-        """A named preset: ``'tiny'`` (CPU, seconds) or ``'paper'`` (512-d S, GPU)."""
-        presets = {
-            "tiny": dict(channels=(64, 96, 128), kernel=5, dim=64, window=120, steps=400,
-                         batch_size=32, lr=2e-3),
-            # Paper: S is 512-d (section 3.1); the encoder itself is unspecified, so it is the
-            # tiny one scaled up with a 4 s window.
-            "paper": dict(channels=(256, 384, 512, 512), kernel=5, dim=512, window=240,
-                          steps=20000, batch_size=64, lr=3e-4),
-        }
-        if name not in presets:
-            raise ValueError(f"unknown style preset {name!r}; choose one of {sorted(presets)}")
-        return cls(**{**presets[name], **overrides})
+        """A named preset from :data:`PRESETS` (``'tiny'`` or ``'paper'``) with ``overrides``.
+
+        Raises
+        ------
+        ValueError
+            Unknown preset, unknown field, or field values the config refuses.
+        """
+        return pick_preset(PRESETS, name, overrides, "style")
+
+
+#: Named style-encoder configs.
+PRESETS: dict[str, StyleConfig] = {
+    # 2 s windows, three conv layers, 64-d S: trains in seconds on 2 CPU cores; the bundled
+    # encoder (data/samples/bundle) was made with it: held-out genre accuracy 1.0 on the 8
+    # test clips of the sample corpus, 0.99 on their 96 windows (chance 0.25).
+    "tiny": StyleConfig(channels=(64, 96, 128), kernel=5, dim=64, window=120, steps=400,
+                        batch_size=32, lr=2e-3),
+    # Paper: S is 512-d (section 3.1); the encoder itself is unspecified, so it is the
+    # tiny one scaled up with a 4 s window.
+    "paper": StyleConfig(channels=(256, 384, 512, 512), kernel=5, dim=512, window=240,
+                         steps=20000, batch_size=64, lr=3e-4),
+}
 
 
 def style_features(joints: np.ndarray, fps: float = FPS) -> np.ndarray:
@@ -277,193 +288,3 @@ class StyleEncoder(nn.Module):
 def load_style(path: str | Path) -> StyleEncoder:
     """Shorthand for :meth:`StyleEncoder.load`."""
     return StyleEncoder.load(path)
-
-
-# -- training -------------------------------------------------------------------------------
-
-def _load_clips(data_dir: str | Path, min_frames: int) -> tuple[list, list]:
-    """(train, test) lists of ``(name, genre, joints)`` from a corpus folder."""
-    from .datasets import load_corpus
-    corpus = load_corpus(data_dir)
-    train, test = [], []
-    for clip in corpus:
-        d = clip.load_dance(fps=FPS)
-        if d.num_joints != NUM_JOINTS:
-            raise StyleError(f"{clip.dance}: {d.num_joints} joints, the style encoder needs "
-                             f"SMPL-24 ({NUM_JOINTS})")
-        if d.n_frames < min_frames:
-            continue
-        (test if clip.split == "test" else train).append((clip.name, clip.genre, d.joints))
-    if not train:
-        raise StyleError(f"{data_dir}: no training clip has the {min_frames} frames the "
-                         "style window needs")
-    return train, test
-
-
-def _sample_windows(clips: Sequence, genres: Sequence[str], window: int, n: int,
-                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` random windows, genres balanced (each pick chooses a genre, then a clip)."""
-    by_genre: dict[str, list[int]] = {}
-    for i, (_, g, _) in enumerate(clips):
-        by_genre.setdefault(g, []).append(i)
-    present = [g for g in genres if g in by_genre]
-    xs, ys = [], []
-    for _ in range(n):
-        g = present[rng.integers(len(present))]
-        _, _, joints = clips[by_genre[g][rng.integers(len(by_genre[g]))]]
-        a = int(rng.integers(len(joints) - window + 1))
-        xs.append(style_features(joints[a:a + window]))
-        ys.append(genres.index(g))
-    return np.stack(xs), np.asarray(ys, dtype=np.int64)
-
-
-def _eval_windows(clips: Sequence, window: int) -> tuple[list[np.ndarray], list[str]]:
-    """Non-overlapping windows of every clip, with their genres."""
-    xs, gs = [], []
-    for _, g, joints in clips:
-        for a in range(0, len(joints) - window + 1, window):
-            xs.append(style_features(joints[a:a + window]))
-            gs.append(g)
-    return xs, gs
-
-
-@torch.no_grad()
-def _accuracy(model: StyleEncoder, clips: Sequence) -> dict[str, float]:
-    """Held-out genre accuracy per window and per whole clip (chance = 1 / n_genres)."""
-    model.eval()
-    out: dict[str, float] = {}
-    xs, gs = _eval_windows(clips, model.config.window)
-    if xs:
-        _, logits = model(torch.from_numpy(np.stack(xs)))
-        pred = [model.genres[i] for i in logits.argmax(1).tolist()]
-        out["window_accuracy"] = float(np.mean([p == g for p, g in zip(pred, gs)]))
-        out["n_windows"] = len(xs)
-    if clips:
-        out["clip_accuracy"] = float(np.mean([model.classify(j) == g for _, g, j in clips]))
-        out["n_clips"] = len(clips)
-    return out
-
-
-class _StyleLoss(nn.Module):
-    """Genre cross entropy as a module (what :func:`rdkit_dance.train.fit` steps)."""
-
-    def __init__(self, model: StyleEncoder) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
-        _, logits = self.model(batch["x"])
-        loss = nn.functional.cross_entropy(logits, batch["y"])
-        acc = (logits.argmax(1) == batch["y"]).float().mean()
-        return loss, {"loss": loss.detach(), "acc": acc.detach()}
-
-
-def train_style(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", seed: int = 0,
-                steps: int | None = None, resume: bool = True, progress: bool = True,
-                checkpoint_every: int = 200, callback: Any = None,
-                **overrides: Any) -> StyleEncoder:
-    """Train the style encoder on a corpus folder to classify genre.
-
-    Uses the shared loop :func:`rdkit_dance.train.fit` (progress bar, atomic resumable
-    ``train_state.pt``, DDP under ``torchrun``).
-
-    Parameters
-    ----------
-    data_dir : str or Path
-        A corpus folder (``corpus.json``); clips with ``split == 'test'`` are held out.
-    out_dir : str or Path
-        Gets ``style.pt`` (the encoder), ``metrics.json`` and ``train_state.pt``.
-    preset : {'tiny', 'paper'}
-    seed : int
-        Same seed, same corpus -> same weights (on CPU).
-    steps : int, optional
-        Overrides the preset's step count.
-    resume : bool
-        Continue from ``out_dir/train_state.pt`` if it is there (an error if it was written
-        for another config).
-    progress : bool
-        Show a tqdm progress bar.
-    callback : callable, optional
-        ``callback(global_step, logs)`` after every step (see :func:`rdkit_dance.train.fit`).
-    **overrides
-        Any other :class:`StyleConfig` field.
-
-    Returns
-    -------
-    StyleEncoder
-        On the CPU in eval mode, with genre means filled in. ``metrics.json`` holds held-out
-        ``window_accuracy`` and ``clip_accuracy``, ``chance`` and ``train_seconds``.
-    """
-    from .train import Stage, distributed_context, fit
-    out_dir = Path(out_dir)
-    if steps is not None:
-        overrides["steps"] = steps
-    base = StyleConfig.preset(preset, **overrides)
-    train, test = _load_clips(data_dir, base.window)
-    genres = tuple(sorted({g for _, g, _ in train}))
-    if len(genres) < 2:
-        raise StyleError(f"{data_dir}: the style encoder needs at least 2 genres among the "
-                         f"training clips, found {list(genres)}")
-    config = dataclasses.replace(base, genres=genres)
-    torch.manual_seed(seed)
-    model = StyleEncoder(config)
-    feats = np.concatenate([style_features(j) for _, _, j in train])
-    model.feat_mean.copy_(torch.from_numpy(feats.mean(0)))
-    # Root channels are identically zero: floor the std so they stay zero, not NaN.
-    model.feat_std.copy_(torch.from_numpy(np.maximum(feats.std(0), 1e-3)))
-
-    def batch(step: int) -> dict:
-        rng = np.random.default_rng([seed, step])
-        x, y = _sample_windows(train, genres, config.window, config.batch_size, rng)
-        return {"x": torch.from_numpy(x), "y": torch.from_numpy(y)}
-
-    stage = Stage(name="genre", steps=config.steps, module=_StyleLoss(model), batch=batch,
-                  lr=config.lr, weight_decay=0.0)
-    result = fit(model, [stage], out_dir, kind="style", config=config, seed=seed,
-                 resume=resume, checkpoint_every=checkpoint_every, progress=progress,
-                 callback=callback)
-    model.cpu().eval()
-    with torch.no_grad():
-        for gi, g in enumerate(genres):
-            embs = [model.embed(j) for _, gg, j in train if gg == g]
-            model.genre_styles[gi] = torch.from_numpy(np.mean(embs, axis=0))
-    metrics = {"preset": preset, "seed": seed, "steps": config.steps, "genres": list(genres),
-               "chance": 1.0 / len(genres), "n_train_clips": len(train),
-               "n_test_clips": len(test), "train_seconds": round(result.seconds, 2),
-               "heldout": _accuracy(model, test), "history": result.history}
-    rank, _, _ = distributed_context()
-    if rank == 0:
-        model.save(out_dir / MODEL_FILE, extra={"metrics": {k: v for k, v in metrics.items()
-                                                            if k != "history"}})
-        tmp = out_dir / (METRICS_FILE + ".tmp")
-        tmp.write_text(json.dumps(metrics, indent=1))
-        tmp.replace(out_dir / METRICS_FILE)
-    return model
-
-
-# -- command line ---------------------------------------------------------------------------
-
-def register_train_cli(train_subparsers: Any) -> None:
-    """Add ``rdkit-dance train style`` to the ``train`` command's sub-parsers."""
-    p = train_subparsers.add_parser("style", help="train the style encoder (genre classifier)")
-    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
-    p.add_argument("--out", required=True, help="output folder (style.pt, metrics.json)")
-    p.add_argument("--preset", default="tiny", choices=["tiny", "paper"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="override the preset's steps")
-    p.add_argument("--no-resume", action="store_true", help="ignore a saved training state")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    # Accepted (and unused) so `train style` and `train interpolator` take the same flags.
-    p.add_argument("--tokenizer", default=None, help=argparse.SUPPRESS)
-    p.set_defaults(func=_cli_train_style)
-
-
-def _cli_train_style(args: Any) -> int:
-    model = train_style(args.data, args.out, preset=args.preset, seed=args.seed,
-                        steps=args.steps, resume=not args.no_resume, progress=not args.quiet)
-    m = json.loads((Path(args.out) / METRICS_FILE).read_text())
-    acc = m["heldout"].get("clip_accuracy")
-    print(f"style encoder ({len(model.genres)} genres, S = {model.dim}-d) -> "
-          f"{Path(args.out) / MODEL_FILE}; held-out clip accuracy "
-          f"{'n/a' if acc is None else f'{acc:.2f}'} (chance {m['chance']:.2f})")
-    return 0

@@ -13,7 +13,8 @@ from rdkit_dance.interpolator import (InterpolatorConfig, InterpolatorError, Pos
                                       decode_spans, end_weight, interpolate_dance,
                                       joint_attention_mask, load_interpolators, plan_top_keys,
                                       span_loss)
-from rdkit_dance.interpolator_train import CodedClip, spans_from_codes, train_on_codes
+from rdkit_dance.train.interpolator import (CodedClip, position_groups, spans_from_codes,
+                                            train_on_codes)
 
 torch.set_num_threads(1)
 
@@ -411,17 +412,16 @@ def test_train_commands_end_to_end_on_a_corpus(tmp_path):
     codes, the models folder is self-contained and interpolate_dance runs on it."""
     import argparse
 
-    from rdkit_dance import train
     from rdkit_dance.datasets import load_corpus
-    from rdkit_dance.interpolator import load_interpolators
-    from rdkit_dance.interpolator_train import clip_beat_frames
     from rdkit_dance.style import StyleEncoder
     from rdkit_dance.synth import make_corpus
+    from rdkit_dance.train.cli import register_cli
+    from rdkit_dance.train.interpolator import clip_beat_frames
     from rdkit_dance.vqvae import Tokenizer
     make_corpus(tmp_path / "corpus", n_clips=8, seed=0, duration=5.0, dances_per_track=1)
     Tokenizer.create("tiny", seed=0).save(tmp_path / "tok")
     parser = argparse.ArgumentParser()
-    train.register_cli(parser.add_subparsers())
+    register_cli(parser.add_subparsers())
 
     def run(*argv):
         args = parser.parse_args(["train", *argv])
@@ -447,8 +447,7 @@ def test_train_commands_end_to_end_on_a_corpus(tmp_path):
 def test_accuracy_position_groups():
     """Which codes each reported accuracy counts: interior = all but the two forced keys;
     near_ends = right after p_start or right before p_end; the rest is the middle."""
-    from rdkit_dance.interpolator_train import _position_groups
-    g = {k: v.astype(int).tolist() for k, v in _position_groups(np.array([2, 3, 6]), 6).items()}
+    g = {k: v.astype(int).tolist() for k, v in position_groups(np.array([2, 3, 6]), 6).items()}
     assert g["interior"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 1, 1, 1, 0]]
     assert g["near_ends"] == [[0] * 6, [0, 1, 0, 0, 0, 0], [0, 1, 0, 0, 1, 0]]
     assert g["middle"] == [[0] * 6, [0] * 6, [0, 0, 1, 1, 0, 0]]

@@ -100,7 +100,8 @@ def _add_style(train_sub: Any) -> None:
 
 
 def _run_style(args: argparse.Namespace) -> int:
-    from ..style import METRICS_FILE, MODEL_FILE, train_style
+    from ..style import METRICS_FILE, MODEL_FILE
+    from .style import train_style
     model = train_style(args.data, args.out, preset=args.preset, seed=args.seed,
                         steps=args.steps, resume=not args.no_resume, progress=not args.quiet)
     m = json.loads((Path(args.out) / METRICS_FILE).read_text())
@@ -138,7 +139,7 @@ def _add_interpolator(train_sub: Any) -> None:
 
 
 def _run_interpolator(args: argparse.Namespace) -> int:
-    from ..interpolator_train import train_interpolator
+    from .interpolator import train_interpolator
     overrides: dict[str, Any] = {}
     if args.alpha is not None:
         overrides["alpha"] = args.alpha
