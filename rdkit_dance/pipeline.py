@@ -297,8 +297,8 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     from . import __version__
     from .datasets import load_corpus
     from .graph import build_graph_from_corpus
-    from .interpolator_train import train_interpolator  # TEMPORARY: moves to .train
-    from .style import train_style  # TEMPORARY: moves to .train
+    from .train.interpolator import train_interpolator
+    from .train.style import train_style
     from .train import train_tokenizer
     from .vqvae import Tokenizer
 
