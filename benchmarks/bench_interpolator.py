@@ -68,8 +68,8 @@ def _throughput(folder: Path, data: Path, tok_dir: Path, repeats: int) -> dict:
     import numpy as np
 
     from rdkit_dance.interpolator import decode_spans, load_interpolators
-    from rdkit_dance.interpolator_train import code_corpus, spans_from_codes
     from rdkit_dance.style import StyleEncoder
+    from rdkit_dance.train.interpolator import code_corpus, spans_from_codes
     from rdkit_dance.vqvae import Tokenizer
     _, bottom = load_interpolators(folder)
     style = StyleEncoder.load(folder)
@@ -133,8 +133,8 @@ def _alpha_study(args: argparse.Namespace, data: Path, tok_dir: Path, work: Path
     import numpy as np
 
     from rdkit_dance.interpolator import InterpolatorConfig
-    from rdkit_dance.interpolator_train import code_corpus, train_on_codes
-    from rdkit_dance.style import train_style
+    from rdkit_dance.train.interpolator import code_corpus, train_on_codes
+    from rdkit_dance.train.style import train_style
     from rdkit_dance.vqvae import Tokenizer
     seeds = args.seeds or [args.seed]
     style = train_style(data, work / "style", preset="tiny", seed=args.seed, resume=False,
@@ -219,8 +219,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from rdkit_dance.interpolator_train import train_interpolator
-    from rdkit_dance.style import train_style
+    from rdkit_dance.train.interpolator import train_interpolator
+    from rdkit_dance.train.style import train_style
     torch.set_num_threads(args.threads)
     work = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench_interp_"))
     work.mkdir(parents=True, exist_ok=True)
