@@ -5,9 +5,13 @@ Trains the ``tiny`` preset (and the single-level and no-velocity/acceleration ab
 folder unless ``--data`` is given) and prints held-out MPJPE, root-velocity error, code
 usage and wall-clock seconds, checked against the issue's targets (<= 3 min on 2 CPU cores,
 MPJPE <= 3 cm, >= 50 % of top and bottom codes used). Then times one training step of the
-``paper`` preset (C = 512, batch 64 x 240 frames) on CPU, each stage.
+``paper`` preset (C = 512, batch 64 x 240 frames) on CPU, each stage. ``--decode`` instead
+times chunked decoding (``Tokenizer.decode_chunked``) of ten minutes of the bundled
+tokenizer's codes against decoding in one piece: seconds, peak memory, and how far the
+chunked joints are from the one-piece joints for several margins.
 
     python benchmarks/bench_tokenizer.py --threads 2 [--data DIR] [--json out.json]
+    python benchmarks/bench_tokenizer.py --threads 1 --decode
 
 Timings depend on the machine and on what else runs on it; say so when you quote them.
 """
@@ -60,6 +64,52 @@ def paper_step_seconds(repeats: int = 1) -> dict:
     return out
 
 
+def _peak_rss_mb() -> float:
+    """The process's peak resident memory so far (VmHWM), MB."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def chunked_decode_figures(minutes: float = 10.0) -> dict:
+    """Chunked vs one-piece decoding of ``minutes`` of real codes on the bundled tokenizer.
+
+    The codes are the sample corpus clips' own, end to end and repeated up to the length.
+    Chunked decoding runs first: the peak memory (a high-water mark) then says what each
+    way needs.
+    """
+    import numpy as np
+
+    from rdkit_dance.datasets import load_corpus, sample_corpus_path, samples_dir
+    from rdkit_dance.skeleton import CODE_RATIO, FPS, TOP_RATE
+    from rdkit_dance.vqvae import Tokenizer
+    tok = Tokenizer.load(samples_dir() / "bundle" / "tokenizer")
+    codes = tok.encode_many([c.load_dance(fps=FPS).joints
+                             for c in load_corpus(sample_corpus_path()).clips])
+    top = np.concatenate([t for t, _ in codes])
+    bottom = np.concatenate([np.pad(b, (0, CODE_RATIO * len(t) - len(b)), mode="edge")
+                             for t, b in codes])
+    n_top = int(minutes * 60 * FPS / TOP_RATE)
+    top, bottom = np.resize(top, n_top), np.resize(bottom, CODE_RATIO * n_top)
+    out: dict = {"minutes": minutes, "top_codes": n_top, "rss_start_mb": round(_peak_rss_mb())}
+    t = time.perf_counter()
+    chunked = tok.decode_chunked(top, bottom, start=np.zeros(3))
+    out["chunked_s"] = round(time.perf_counter() - t, 3)
+    out["chunked_peak_mb"] = round(_peak_rss_mb())
+    t = time.perf_counter()
+    whole = tok.decode(top, bottom, start=np.zeros(3))
+    out["one_piece_s"] = round(time.perf_counter() - t, 3)
+    out["one_piece_peak_mb"] = round(_peak_rss_mb())
+    rel_whole = whole - whole[:, :1]
+    for margin in (0, 1, 2, 4, 8):
+        c = chunked if margin == 8 else tok.decode_chunked(top, bottom, start=np.zeros(3),
+                                                           margin_top=margin)
+        out[f"margin_{margin}_max_joint_diff_m"] = float(np.abs((c - c[:, :1]) - rel_whole).max())
+        out[f"margin_{margin}_max_root_diff_m"] = float(np.abs(c[:, 0] - whole[:, 0]).max())
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", help="corpus folder (default: make a fresh 24-clip synth corpus)")
@@ -69,11 +119,21 @@ def main() -> None:
     ap.add_argument("--only", choices=sorted(VARIANTS), action="append",
                     help="run only these variants (repeatable)")
     ap.add_argument("--no-paper", action="store_true", help="skip the paper-preset step")
+    ap.add_argument("--decode", action="store_true",
+                    help="only time chunked decoding on the bundled tokenizer")
+    ap.add_argument("--minutes", type=float, default=10.0,
+                    help="length of the code sequence --decode decodes")
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args()
 
     import torch
     torch.set_num_threads(args.threads)
+    if args.decode:
+        result = chunked_decode_figures(args.minutes)
+        print(json.dumps(result, indent=1))
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=1))
+        return
     from rdkit_dance.train import train_tokenizer
 
     tmp = tempfile.TemporaryDirectory()

@@ -284,8 +284,9 @@ class Tokenizer:
             Top codes decoded per chunk (256 = 68 s at 60 fps).
         margin_top : int
             Top codes of context decoded on each side of a chunk and dropped (8 = 2.1 s). On
-            the bundled tokenizer 2 already gives the one-piece joints to float32 rounding
-            (1e-6 m, docs/tokenizer.md); 8 leaves room for deeper decoders' wider reach.
+            the bundled tokenizer a margin of 1 already gives the one-piece joints to float32
+            rounding (< 4e-6 m over an hour; 0 leaves seams of 16-32 cm; docs/tokenizer.md);
+            8 leaves room for the wider reach of deeper decoders.
 
         Returns
         -------
