@@ -16,21 +16,32 @@ The core works on plain arrays (:func:`build_graph`); :func:`build_graph_from_co
 arrays from a corpus folder and a tokenizer. :func:`recovery` is the teaching check on the
 sample corpus, whose choreography came from a known key-pose Markov chain.
 
-The package: :mod:`.core` (key motions, the graph, :func:`build_graph`), :mod:`.random_walk`
-(:func:`walk`, code-space vectors for dead ends) and :mod:`.corpus` (corpus folders, the
-recovery check, ``rdkit-dance graph``); everything public is importable from
-``rdkit_dance.graph``. Only numpy and networkx are imported at module level (scipy inside
-functions).
+Read a graph through its accessors (``graph.count(n)``, ``graph.genre_counts(n)``,
+``graph.sources(n)``, ``graph.genre_of(n)``, ``graph.majority_genre(nodes)``,
+``graph.edge(a, b)``, ``graph.edges()``, ``graph.out_edges(n)``, ...; see
+:class:`TransitionGraph`), not through the networkx attribute dicts of ``graph.g``.
+
+The package, in data-flow order: :mod:`.keys` (key motions at beats, the majority rule),
+:mod:`.files` (the JSON file format), :mod:`.core` (the graph, its accessors and edits,
+:func:`build_graph`), :mod:`.random_walk` (:func:`walk`, code-space vectors for dead ends) and
+:mod:`.corpus` (corpus folders, the recovery check, ``rdkit-dance graph``); everything public
+is importable from ``rdkit_dance.graph``. Pictures and the walk editor are in
+:mod:`rdkit_dance.graph_view`. Only numpy and networkx are imported at module level (scipy
+inside functions).
 """
-from .core import (BOTTOM_RATE, FORMAT, TOP_RATE, ClipCodes, GraphError, KeyMotion,
-                   TransitionGraph, build_graph, key_motions_at)
+from ..errors import GraphError
+from ..skeleton import BOTTOM_RATE, TOP_RATE
+from .core import Edge, TransitionGraph, build_graph
+from .files import FORMAT
+from .keys import ClipCodes, KeyMotion, as_key_motion, key_motions_at, majority
 from .corpus import (build_graph_from_corpus, clip_codes_from_corpus, load_generator_graph,
                      oracle_codes, recovery, recovery_from_arrays, register_cli,
                      true_beat_frames, true_key_poses)
 from .random_walk import Step, Walk, codebook_vectors, tokenizer_code_vectors, walk
 
 __all__ = [
-    "KeyMotion", "ClipCodes", "GraphError", "TransitionGraph", "Walk", "Step",
+    "KeyMotion", "ClipCodes", "GraphError", "TransitionGraph", "Edge", "Walk", "Step",
+    "majority", "as_key_motion",
     "key_motions_at", "build_graph", "build_graph_from_corpus", "clip_codes_from_corpus",
     "oracle_codes", "walk", "codebook_vectors", "tokenizer_code_vectors", "recovery",
     "recovery_from_arrays", "load_generator_graph", "true_beat_frames", "true_key_poses",

@@ -1,133 +1,98 @@
-"""The transition graph itself: key motions at beats, the graph, building it from arrays.
+"""The transition graph itself: what it records, how to read it, edit it and build it.
 
-Part of :mod:`rdkit_dance.graph` (import from there); paper section 2.2, SPEC section 4.
+Part of :mod:`rdkit_dance.graph` (import from there); paper section 2.2. Here:
+:class:`TransitionGraph` (its accessors, transition probabilities, edits, merging and
+statistics), :class:`Edge` (what an accessor returns for an edge) and :func:`build_graph`
+(the graph from per-clip codes and beats). Key motions at beats are in :mod:`.keys`, the file
+format in :mod:`.files`, walks in :mod:`.random_walk`. Views and the pipeline read a graph only
+through the accessors below, never through the networkx attribute dicts.
 """
 from __future__ import annotations
 
-import json
 import math
 from collections import Counter
-from pathlib import Path
 from typing import Any, Callable, Hashable, Iterable, Mapping, NamedTuple, Sequence
 
 import networkx as nx
 import numpy as np
 
 from ..errors import GraphError
+from ..skeleton import BOTTOM_RATE, TOP_RATE
+from .files import GraphFiles
+from .keys import (ClipCodes, KeyMotion, as_key_motion, beat_frames_array, check_temperature,
+                   key_motions_at, majority)
 
 
-#: Frames per top code and per bottom code at 60 fps (SPEC section 3: 3.75 Hz and 15 Hz).
-TOP_RATE = 16
-BOTTOM_RATE = 4
-#: The ``format`` tag written into graph JSON files.
-FORMAT = "rdkit_dance.transition_graph"
-_VERSION = 1
-
-#: A key motion: ``(top_code, bottom_code)``. A coarsened graph may use ``-1`` for a level.
-KeyMotion = tuple[int, int]
-
-
-class ClipCodes(NamedTuple):
-    """What :func:`build_graph` needs from one training dance.
+class Edge(NamedTuple):
+    """One transition ``source -> target`` of a graph, as the accessors return it (a copy:
+    changing it leaves the graph alone; edit with the graph's methods).
 
     Attributes
     ----------
-    name : str
-        Clip name (unique), kept in node and edge ``sources``.
-    genre : str
-    top_codes : np.ndarray [shape=(ceil(T/16),)], int
-    bottom_codes : np.ndarray [shape=(ceil(T/4),)], int
-    beat_frames : np.ndarray [shape=(K,)], int
-        Music beats as motion frames at 60 fps, increasing.
+    source, target : (int, int)
+        Key motions.
+    count : int
+        Observed transitions (the target followed the source at the next beat).
+    weight : float
+        ``count`` until edited (:meth:`TransitionGraph.reweight_edge`).
+    prob : float
+        ``weight`` / out-weight of ``source``; sums to 1 over a node's out-edges.
+    genres : dict of str -> int
+        Observed transitions per genre.
+    sources : list of (clip, beat_index_of_source)
     """
 
-    name: str
-    genre: str
-    top_codes: np.ndarray
-    bottom_codes: np.ndarray
-    beat_frames: np.ndarray
+    source: KeyMotion
+    target: KeyMotion
+    count: int
+    weight: float
+    prob: float
+    genres: dict
+    sources: list
 
-# ------------------------------------------------------------------------------------------
-# Key motions at beats
-# ------------------------------------------------------------------------------------------
-def _int_vector(x: Any, what: str, allow_empty: bool = False) -> np.ndarray:
-    arr = np.asarray(x)
-    if arr.ndim != 1:
-        raise GraphError(f"{what}: expected a 1-D array, got shape {arr.shape}")
-    if arr.size == 0:
-        if allow_empty:
-            return arr.astype(np.int64)
-        raise GraphError(f"{what}: empty")
-    if not np.issubdtype(arr.dtype, np.integer):
-        if not np.issubdtype(arr.dtype, np.number) or not np.all(np.isfinite(arr)) \
-                or not np.array_equal(arr, np.round(arr)):
-            raise GraphError(f"{what}: expected integers, got dtype {arr.dtype}")
-    arr = arr.astype(np.int64)
-    if np.any(arr < 0):
-        raise GraphError(f"{what}: negative values ({int(arr.min())})")
-    return arr
+    def weight_in(self, genre: str | None) -> float:
+        """The edge's weight in a genre walk: ``weight * genres[genre] / count``, so a user's
+        reweighting carries over to genre walks; ``weight`` when ``genre`` is None."""
+        return _genre_weight(self.weight, self.count, self.genres, genre)
 
 
-def key_motions_at(top_codes: Any, bottom_codes: Any, beat_frames: Any,
-                   top_rate: int = TOP_RATE, bottom_rate: int = BOTTOM_RATE,
-                   name: str = "clip") -> list[KeyMotion]:
-    """The key motion at each beat frame (paper 2.2, SPEC section 4).
-
-    Parameters
-    ----------
-    top_codes : array-like [shape=(ceil(T/16),)], int
-    bottom_codes : array-like [shape=(ceil(T/4),)], int
-    beat_frames : array-like [shape=(K,)], int
-        Beat frames at 60 fps, strictly increasing. Frames past the end of the codes use the
-        last code (a beat in the final partial window).
-    top_rate, bottom_rate : int
-        Frames per top / bottom code (16 and 4 for the VQ-VAE-2 of SPEC section 3).
-    name : str
-        Used in error messages.
-
-    Returns
-    -------
-    list of (int, int)
-        ``(top_codes[f // 16], bottom_codes[f // 4])`` per beat, length K.
-    """
-    top = _int_vector(top_codes, f"{name}: top_codes")
-    bottom = _int_vector(bottom_codes, f"{name}: bottom_codes")
-    beats = _int_vector(beat_frames, f"{name}: beat_frames", allow_empty=True)
-    if beats.size > 1 and np.any(np.diff(beats) <= 0):
-        raise GraphError(f"{name}: beat_frames must be strictly increasing")
-    ti = np.minimum(beats // top_rate, len(top) - 1)
-    bi = np.minimum(beats // bottom_rate, len(bottom) - 1)
-    return [(int(t), int(b)) for t, b in zip(top[ti], bottom[bi])]
+def _genre_weight(weight: float, count: int, genres: Mapping, genre: str | None) -> float:
+    # A genre's share of an edge keeps the user's reweighting: weight * genre_count / count.
+    if genre is None:
+        return float(weight)
+    gc = genres.get(genre, 0)
+    if gc <= 0:
+        return 0.0
+    return float(weight) * gc / max(count, 1)
 
 
-def _node(x: Any, what: str = "node") -> KeyMotion:
-    """Parse a node given as a pair of ints (tuple, list or array)."""
-    try:
-        a, b = x
-        if float(a) != int(a) or float(b) != int(b):
-            raise ValueError
-        return (int(a), int(b))
-    except (TypeError, ValueError):
-        raise GraphError(f"{what}: expected a key motion (top_code, bottom_code), got {x!r}") \
-            from None
+def _edge(a: KeyMotion, b: KeyMotion, d: Mapping) -> Edge:
+    return Edge(a, b, int(d["count"]), float(d["weight"]), float(d["prob"]), dict(d["genres"]),
+                list(d["sources"]))
 
 
-# ------------------------------------------------------------------------------------------
-# The graph
-# ------------------------------------------------------------------------------------------
-class TransitionGraph:
+class TransitionGraph(GraphFiles):
     """A key-motion transition graph: a thin wrapper over :class:`networkx.DiGraph`.
 
-    Node attributes (node = ``(top_code, bottom_code)``):
-    ``count`` (beats on which it occurs), ``genres`` ({genre: count}),
-    ``sources`` ([(clip, beat_index, frame), ...]).
-    Edge attributes: ``count`` (observed transitions), ``weight`` (``count`` until edited),
-    ``prob`` (weight / out-weight of the source node; sums to 1 over each node's out-edges),
-    ``genres`` ({genre: count}), ``sources`` ([(clip, beat_index_of_a), ...]).
+    Read it through the accessors: :attr:`nodes`, :meth:`count`, :meth:`genre_counts`,
+    :meth:`sources`, :meth:`genre_of`, :meth:`majority_genre`, :meth:`nodes_in`,
+    :meth:`has_edge`, :meth:`edge`, :meth:`edges`, :meth:`out_edges`,
+    :meth:`next_distribution`, :meth:`start_counts`, :meth:`summary`. Edit it with
+    :meth:`prune_edge`, :meth:`restore_edge`, :meth:`reweight_edge`, :meth:`remove_node`
+    (they keep probabilities consistent and bump :attr:`version`, which invalidates the
+    walks' cached chains). Files: :meth:`save`, :meth:`load`, :meth:`to_dict`,
+    :meth:`from_dict`, :meth:`export_graphml` (:mod:`.files`).
+
+    Under the hood, node attributes (node = ``(top_code, bottom_code)``): ``count`` (beats on
+    which it occurs), ``genres`` ({genre: count}), ``sources`` ([(clip, beat_index, frame),
+    ...]); edge attributes: ``count``, ``weight``, ``prob``, ``genres``, ``sources``
+    ([(clip, beat_index_of_a), ...]), as in :class:`Edge`.
 
     Attributes
     ----------
     g : networkx.DiGraph
+        The graph, for networkx's own algorithms (read-only by convention: edits made
+        directly on it skip the renormalisation and the cache invalidation).
     starts : dict of str -> Counter
         Per genre, how many dances start at each node (the start distribution).
     meta : dict
@@ -139,8 +104,8 @@ class TransitionGraph:
         self.g = g if g is not None else nx.DiGraph()
         self.starts: dict[str, Counter] = {k: Counter(v) for k, v in (starts or {}).items()}
         self.meta = dict(meta or {})
-        self._version = 0           # bumped by every edit; invalidates cached chains
-        self._cache: dict = {}
+        self._version = 0
+        self._genres: list[str] | None = None
 
     # -- basic facts ---------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -148,13 +113,18 @@ class TransitionGraph:
 
     def __contains__(self, node: Any) -> bool:
         try:
-            return _node(node) in self.g
+            return as_key_motion(node) in self.g
         except GraphError:
             return False
 
     def __repr__(self) -> str:
         return (f"TransitionGraph({self.g.number_of_nodes()} key motions, "
                 f"{self.g.number_of_edges()} edges, genres={self.genres})")
+
+    @property
+    def version(self) -> int:
+        """Bumped by every edit: a cache built from the graph is valid while this is unchanged."""
+        return self._version
 
     @property
     def nodes(self) -> list[KeyMotion]:
@@ -164,12 +134,12 @@ class TransitionGraph:
     @property
     def genres(self) -> list[str]:
         """Sorted genres seen on any node."""
-        if "genres" not in self._cache:
+        if self._genres is None:
             gs: set[str] = set()
             for _, d in self.g.nodes(data=True):
                 gs.update(d["genres"])
-            self._cache["genres"] = sorted(gs)
-        return list(self._cache["genres"])
+            self._genres = sorted(gs)
+        return list(self._genres)
 
     def check_genre(self, genre: str | None) -> None:
         """Raise :class:`GraphError` for a genre the graph has never seen (None is fine)."""
@@ -181,10 +151,44 @@ class TransitionGraph:
             raise GraphError(f"unknown genre {genre!r}; this graph has {self.genres}")
 
     def check_node(self, node: Any, what: str = "node") -> KeyMotion:
-        n = _node(node, what)
+        """``node`` as a key motion of this graph, or :class:`GraphError` naming ``what``."""
+        n = as_key_motion(node, what)
         if n not in self.g:
             raise GraphError(f"{what} {n} is not a key motion of this graph")
         return n
+
+    # -- nodes ---------------------------------------------------------------------------------
+    def count(self, node: Any, genre: str | None = None) -> int:
+        """On how many beats of the training dances (of ``genre``, or all) the key motion
+        occurs: its frequency, the node size of the drawings."""
+        d = self.g.nodes[self.check_node(node)]
+        return int(d["count"]) if genre is None else int(d["genres"].get(genre, 0))
+
+    def genre_counts(self, node: Any) -> dict[str, int]:
+        """``{genre: beats}`` for a key motion (a copy)."""
+        return dict(self.g.nodes[self.check_node(node)]["genres"])
+
+    def sources(self, node: Any) -> list[tuple[str, int, int]]:
+        """Where a key motion occurs: ``[(clip, beat_index, frame), ...]`` (frames at 60 fps;
+        a copy, in build order)."""
+        return list(self.g.nodes[self.check_node(node)]["sources"])
+
+    def genre_of(self, node: Any) -> str | None:
+        """A key motion's main genre: the one it occurs in most (ties: the first by name)."""
+        return majority(self.g.nodes[self.check_node(node)]["genres"])
+
+    def majority_genre(self, nodes: Iterable[Any]) -> str | None:
+        """The genre a sequence of key motions (e.g. a walk) visits most.
+
+        Sums the per-genre beat counts of every node in ``nodes`` (a node that occurs twice
+        counts twice) and takes the :func:`~rdkit_dance.graph.majority` (ties: the first by
+        name). None for no nodes.
+        """
+        counts: dict[str, int] = {}
+        for node in nodes:
+            for g, c in self.g.nodes[self.check_node(node)]["genres"].items():
+                counts[g] = counts.get(g, 0) + c
+        return majority(counts)
 
     def nodes_in(self, genre: str | None) -> list[KeyMotion]:
         """Sorted key motions seen in ``genre`` (all when None)."""
@@ -202,16 +206,37 @@ class TransitionGraph:
                 out.update({n: k for n, k in c.items() if n in self.g})
         return out
 
-    # -- transition probabilities ---------------------------------------------------------------
-    def _edge_weight(self, d: dict, genre: str | None) -> float:
-        # A genre's share of an edge keeps the user's reweighting: weight * genre_count / count.
-        if genre is None:
-            return float(d["weight"])
-        gc = d["genres"].get(genre, 0)
-        if gc <= 0:
-            return 0.0
-        return float(d["weight"]) * gc / max(d["count"], 1)
+    # -- edges ---------------------------------------------------------------------------------
+    def has_edge(self, a: Any, b: Any) -> bool:
+        """Whether the transition a -> b is in the graph (False for unknown key motions)."""
+        try:
+            return self.g.has_edge(as_key_motion(a), as_key_motion(b))
+        except GraphError:
+            return False
 
+    def edge(self, a: Any, b: Any) -> Edge:
+        """The transition a -> b (:class:`Edge`), or :class:`GraphError` if there is none."""
+        a, b = self.check_node(a, "a"), self.check_node(b, "b")
+        if not self.g.has_edge(a, b):
+            raise GraphError(f"no edge {a} -> {b}")
+        return _edge(a, b, self.g.edges[a, b])
+
+    def edges(self, genre: str | None = None) -> list[Edge]:
+        """All transitions (seen in ``genre``, or all), sorted by (source, target)."""
+        self.check_genre(genre)
+        return [_edge(a, b, d) for a, b, d in sorted(self.g.edges(data=True),
+                                                      key=lambda e: (e[0], e[1]))
+                if genre is None or d["genres"].get(genre, 0) > 0]
+
+    def out_edges(self, node: Any, genre: str | None = None) -> list[Edge]:
+        """Transitions out of ``node`` (seen in ``genre``, or all), sorted by target; their
+        ``prob`` sums to 1 over all out-edges. Self-loops included."""
+        n = self.check_node(node)
+        self.check_genre(genre)
+        return [_edge(n, v, self.g.edges[n, v]) for v in sorted(self.g.succ[n])
+                if genre is None or self.g.edges[n, v]["genres"].get(genre, 0) > 0]
+
+    # -- transition probabilities ---------------------------------------------------------------
     def next_distribution(self, node: Any, genre: str | None = None, temperature: float = 1.0,
                           no_repeat: bool = True) -> tuple[list[KeyMotion], np.ndarray]:
         """Admissible next key motions after ``node`` and their probabilities.
@@ -220,7 +245,8 @@ class TransitionGraph:
         ----------
         node : (int, int)
         genre : str or None
-            Only edges seen in this genre (their genre share of the weight).
+            Only edges seen in this genre (their genre share of the weight,
+            :meth:`Edge.weight_in`).
         temperature : float > 0
             Probabilities proportional to ``p ** (1 / temperature)``: below 1 sharpens
             towards the most frequent transition, above 1 flattens towards uniform.
@@ -235,16 +261,13 @@ class TransitionGraph:
         """
         n = self.check_node(node)
         self.check_genre(genre)
-        _check_temperature(temperature)
-        return self._next(n, genre, temperature, no_repeat)
-
-    def _next(self, n: KeyMotion, genre: str | None, temperature: float,
-              no_repeat: bool) -> tuple[list[KeyMotion], np.ndarray]:
+        check_temperature(temperature)
         succ = []
         for v in sorted(self.g.succ[n]):
             if no_repeat and v == n:
                 continue
-            w = self._edge_weight(self.g.edges[n, v], genre)
+            d = self.g.edges[n, v]
+            w = _genre_weight(d["weight"], d["count"], d["genres"], genre)
             if w > 0:
                 succ.append((v, w))
         if not succ:
@@ -259,23 +282,31 @@ class TransitionGraph:
 
     def _touch(self) -> None:
         self._version += 1
-        self._cache.clear()
+        self._genres = None
 
     # -- edits (the walk editor's operations) ---------------------------------------------------
-    def prune_edge(self, a: Any, b: Any) -> None:
-        """Remove the edge a -> b; a's other out-edges are renormalised."""
+    def prune_edge(self, a: Any, b: Any) -> Edge:
+        """Remove the edge a -> b; a's other out-edges are renormalised. Returns the removed
+        edge (give it to :meth:`restore_edge` to put it back)."""
         a, b = self.check_node(a, "a"), self.check_node(b, "b")
         if not self.g.has_edge(a, b):
             raise GraphError(f"no edge {a} -> {b} to prune")
+        removed = _edge(a, b, self.g.edges[a, b])
         self.g.remove_edge(a, b)
         self._renormalise(a)
         self._touch()
+        return removed
 
-    def _restore_edge(self, a: KeyMotion, b: KeyMotion, data: Mapping) -> None:
-        """Put back an edge removed by :meth:`prune_edge` (the editor's undo)."""
-        self.g.add_edge(a, b, **{k: (dict(v) if isinstance(v, dict) else
-                                     list(v) if isinstance(v, list) else v)
-                                 for k, v in data.items()})
+    def restore_edge(self, edge: Edge) -> None:
+        """Put back an edge removed by :meth:`prune_edge` (counts, weight, genres, sources);
+        its source's out-edges are renormalised (the editor's undo)."""
+        a = self.check_node(edge.source, "edge source")
+        b = self.check_node(edge.target, "edge target")
+        if self.g.has_edge(a, b):
+            raise GraphError(f"edge {a} -> {b} is already in the graph")
+        self.g.add_edge(a, b, count=int(edge.count), weight=float(edge.weight),
+                        prob=float(edge.prob), genres=dict(edge.genres),
+                        sources=list(edge.sources))
         self._renormalise(a)
         self._touch()
 
@@ -407,115 +438,10 @@ class TransitionGraph:
             "genres": per_genre,
         }
 
-    # -- files -----------------------------------------------------------------------------------
-    def to_dict(self) -> dict:
-        """A JSON-able node-link dict; canonical (sorted), so equal graphs give equal dicts."""
-        nodes = []
-        for n in self.nodes:
-            d = self.g.nodes[n]
-            nodes.append({"top": n[0], "bottom": n[1], "count": int(d["count"]),
-                          "genres": dict(sorted(d["genres"].items())),
-                          "sources": [list(s) for s in d["sources"]]})
-        edges = []
-        for a, b in sorted(self.g.edges):
-            d = self.g.edges[a, b]
-            edges.append({"source": list(a), "target": list(b), "count": int(d["count"]),
-                          "weight": float(d["weight"]), "prob": float(d["prob"]),
-                          "genres": dict(sorted(d["genres"].items())),
-                          "sources": [list(s) for s in d["sources"]]})
-        starts = {gname: [[n[0], n[1], int(k)] for n, k in sorted(c.items()) if k > 0]
-                  for gname, c in sorted(self.starts.items())}
-        return {"format": FORMAT, "version": _VERSION, "meta": self.meta,
-                "nodes": nodes, "edges": edges, "starts": starts}
-
-    @classmethod
-    def from_dict(cls, data: Mapping, what: str = "graph") -> "TransitionGraph":
-        """Inverse of :meth:`to_dict`; raises :class:`GraphError` naming the problem."""
-        if not isinstance(data, Mapping) or data.get("format") != FORMAT:
-            raise GraphError(f"{what}: not a transition graph (expected format {FORMAT!r})")
-        if data.get("version") != _VERSION:
-            raise GraphError(f"{what}: graph file version {data.get('version')!r}, this "
-                             f"rdkit_dance reads version {_VERSION}")
-        g = nx.DiGraph()
-        try:
-            for i, nd in enumerate(data["nodes"]):
-                g.add_node((int(nd["top"]), int(nd["bottom"])), count=int(nd["count"]),
-                           genres={str(k): int(v) for k, v in nd["genres"].items()},
-                           sources=[(str(s[0]), int(s[1]), int(s[2])) for s in nd["sources"]])
-            for i, ed in enumerate(data["edges"]):
-                a, b = _node(ed["source"], f"{what}: edge {i} source"), \
-                    _node(ed["target"], f"{what}: edge {i} target")
-                if a not in g or b not in g:
-                    raise GraphError(f"{what}: edge {i} {a} -> {b} names a missing node")
-                g.add_edge(a, b, count=int(ed["count"]), weight=float(ed["weight"]),
-                           prob=float(ed["prob"]),
-                           genres={str(k): int(v) for k, v in ed["genres"].items()},
-                           sources=[(str(s[0]), int(s[1])) for s in ed["sources"]])
-            starts = {str(gname): Counter({(int(t), int(b)): int(k) for t, b, k in rows})
-                      for gname, rows in data["starts"].items()}
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            if isinstance(exc, GraphError):
-                raise
-            raise GraphError(f"{what}: malformed graph data ({type(exc).__name__}: {exc})") \
-                from None
-        return cls(g, starts, dict(data.get("meta") or {}))
-
-    def save(self, path: str | Path) -> Path:
-        """Write the graph as human-readable JSON (atomically). ``.graphml`` writes GraphML
-        instead (for Gephi/Cytoscape; :meth:`load` reads JSON only)."""
-        path = Path(path)
-        if path.suffix.lower() == ".graphml":
-            return self.export_graphml(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=1))
-        tmp.replace(path)
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> "TransitionGraph":
-        """Read a graph written by :meth:`save` (JSON)."""
-        path = Path(path)
-        if not path.is_file():
-            raise GraphError(f"{path}: no such graph file")
-        try:
-            data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise GraphError(f"{path}: not valid JSON ({exc})") from None
-        return cls.from_dict(data, what=str(path))
-
-    def export_graphml(self, path: str | Path) -> Path:
-        """Write GraphML: node ids ``"top,bottom"``, scalar attributes, and ``genres`` as a
-        JSON string (GraphML has no dict type). Sources are left out (they can be large)."""
-        path = Path(path)
-        h = nx.DiGraph()
-        for n, d in self.g.nodes(data=True):
-            h.add_node(f"{n[0]},{n[1]}", top=n[0], bottom=n[1], count=int(d["count"]),
-                       genre=_majority(d["genres"]) or "", genres=json.dumps(d["genres"]))
-        for a, b, d in self.g.edges(data=True):
-            h.add_edge(f"{a[0]},{a[1]}", f"{b[0]},{b[1]}", count=int(d["count"]),
-                       weight=float(d["weight"]), prob=float(d["prob"]),
-                       genres=json.dumps(d["genres"]))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        nx.write_graphml(h, path)
-        return path
-
 
 def _add_counts(into: dict, more: Mapping) -> None:
     for k, v in more.items():
         into[k] = into.get(k, 0) + v
-
-
-def _majority(counts: Mapping) -> Any:
-    """The key with the largest count (ties: the smallest key); None when empty."""
-    if not counts:
-        return None
-    return min(counts, key=lambda k: (-counts[k], str(k)))
-
-
-def _check_temperature(t: float) -> None:
-    if not (isinstance(t, (int, float)) and math.isfinite(t) and t > 0):
-        raise GraphError(f"temperature must be a positive number, got {t!r}")
 
 
 def _tempered(w: np.ndarray, temperature: float) -> np.ndarray:
@@ -566,7 +492,7 @@ def build_graph(clips: Iterable[ClipCodes | Sequence], top_rate: int = TOP_RATE,
         if name in names:
             raise GraphError(f"clip name {name!r} appears twice")
         names[name] = genre
-        beats_arr = _int_vector(beats, f"{name}: beat_frames", allow_empty=True)
+        beats_arr = beat_frames_array(beats, name)
         kms = key_motions_at(top, bottom, beats_arr, top_rate, bottom_rate, name)
         for k, (km, f) in enumerate(zip(kms, beats_arr)):
             if km not in g:

@@ -12,8 +12,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core import (BOTTOM_RATE, TOP_RATE, ClipCodes, GraphError, KeyMotion, TransitionGraph,
-                   _majority, build_graph)
+from ..errors import GraphError
+from ..skeleton import BOTTOM_RATE, TOP_RATE
+from .core import TransitionGraph, build_graph
+from .keys import ClipCodes, KeyMotion, majority
 from .random_walk import walk
 
 # ------------------------------------------------------------------------------------------
@@ -30,9 +32,9 @@ def _node_labels(graph: TransitionGraph, genre: str, true_poses: Mapping[str, Se
     """
     labels = {}
     agree = total = 0
-    for n, d in graph.g.nodes(data=True):
+    for n in graph.nodes:
         votes: Counter = Counter()
-        for clip, k, f in d["sources"]:
+        for clip, k, f in graph.sources(n):
             if clip_genre.get(clip) != genre or clip not in true_poses:
                 continue
             seq = true_poses[clip]
@@ -44,7 +46,7 @@ def _node_labels(graph: TransitionGraph, genre: str, true_poses: Mapping[str, Se
             if 0 <= j < len(seq):
                 votes[seq[j]] += 1
         if votes:
-            lab = _majority(votes)
+            lab = majority(votes)
             labels[n] = lab
             agree += votes[lab]
             total += sum(votes.values())
@@ -64,12 +66,11 @@ def _recover_level(graph: TransitionGraph, true_poses, generator, true_beats, cl
         # observed transitions (for the min_count edge threshold).
         C = np.zeros_like(T)
         counts = np.zeros_like(T)
-        for a, b, d in graph.g.edges(data=True):
-            gc = d["genres"].get(genre, 0)
-            la, lb = labels.get(a), labels.get(b)
-            if gc and la in pos and lb in pos:
-                C[pos[la], pos[lb]] += graph._edge_weight(d, genre)
-                counts[pos[la], pos[lb]] += gc
+        for e in graph.edges(genre):
+            la, lb = labels.get(e.source), labels.get(e.target)
+            if la in pos and lb in pos:
+                C[pos[la], pos[lb]] += e.weight_in(genre)
+                counts[pos[la], pos[lb]] += e.genres[genre]
         rows = C.sum(1) > 0
         P = np.divide(C, C.sum(1, keepdims=True), out=np.zeros_like(C), where=C.sum(1,
                       keepdims=True) > 0)

@@ -6,13 +6,16 @@ that restart or jump to the nearest node in code space, and key motions pinned t
 """
 from __future__ import annotations
 
+import weakref
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .core import GraphError, KeyMotion, TransitionGraph, _check_temperature
+from ..errors import GraphError
+from .core import TransitionGraph
+from .keys import KeyMotion, check_temperature
 
 # ------------------------------------------------------------------------------------------
 # Walks
@@ -88,7 +91,7 @@ class _Chain:
         self.index = {n: i for i, n in enumerate(self.nodes)}
         rows, cols, vals = [], [], []
         for i, n in enumerate(self.nodes):
-            succ, p = graph._next(n, genre, temperature, no_repeat)
+            succ, p = graph.next_distribution(n, genre, temperature, no_repeat)
             rows.extend([i] * len(succ))
             cols.extend(self.index[v] for v in succ)
             vals.extend(p.tolist())
@@ -99,17 +102,16 @@ class _Chain:
         if genre is None:
             self.allowed = np.ones(N, bool)
         else:
-            self.allowed = np.array([graph.g.nodes[n]["genres"].get(genre, 0) > 0
-                                     for n in self.nodes])
+            self.allowed = np.array([graph.count(n, genre) > 0 for n in self.nodes])
         # Start distribution: where dances (of the genre) start; node frequency if none left.
         s = np.zeros(N)
         for n, k in graph.start_counts(genre).items():
             s[self.index[n]] += k
         if s.sum() == 0:
-            s = np.array([graph.g.nodes[n]["genres"].get(genre, 0) if genre else
-                          graph.g.nodes[n]["count"] for n in self.nodes], float)
+            s = np.array([graph.count(n, genre) if genre else graph.count(n)
+                          for n in self.nodes], float)
         self.start = s * self.allowed
-        freq = np.array([graph.g.nodes[n]["count"] for n in self.nodes], float)
+        freq = np.array([graph.count(n) for n in self.nodes], float)
         self.freq = freq * self.allowed
 
     def row(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -132,25 +134,41 @@ class _Chain:
         return out[::-1]
 
 
+#: Per graph: (graph.version, {key: cached object}). Weak keys: a graph that goes away takes
+#: its chains with it; an edit bumps the version and so drops them.
+_CACHES: "weakref.WeakKeyDictionary[TransitionGraph, tuple[int, dict]]" = \
+    weakref.WeakKeyDictionary()
+
+
+def _cache(graph: TransitionGraph) -> dict:
+    hit = _CACHES.get(graph)
+    if hit is None or hit[0] != graph.version:
+        hit = (graph.version, {})
+        _CACHES[graph] = hit
+    return hit[1]
+
+
 def _chain(graph: TransitionGraph, genre, temperature, no_repeat) -> _Chain:
+    cache = _cache(graph)
     key = ("chain", genre, float(temperature), bool(no_repeat))
-    if key not in graph._cache:
-        graph._cache[key] = _Chain(graph, genre, temperature, no_repeat)
-    return graph._cache[key]
+    if key not in cache:
+        cache[key] = _Chain(graph, genre, temperature, no_repeat)
+    return cache[key]
 
 
 def _code_space(graph: TransitionGraph, code_vectors: Callable) -> np.ndarray:
     """(N, D) code vectors of all nodes in sorted order, cached per graph version for the
     last ``code_vectors`` seen (one slot: a caller that makes a new function per walk, as
     :func:`rdkit_dance.pipeline.generate` does, must not grow the cache)."""
+    cache = _cache(graph)
     key = ("vectors",)
-    hit = graph._cache.get(key)
+    hit = cache.get(key)
     if hit is None or hit[0] is not code_vectors:
         vecs = [np.asarray(code_vectors(n), dtype=np.float64).reshape(-1) for n in graph.nodes]
         if len({v.shape for v in vecs}) > 1:
             raise GraphError("code_vectors returned vectors of different lengths")
         hit = (code_vectors, np.stack(vecs) if vecs else np.zeros((0, 0)))
-        graph._cache[key] = hit
+        cache[key] = hit
     return hit[1]
 
 
@@ -219,7 +237,7 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
         raise GraphError(f"n_beats must be an integer >= 1, got {n_beats!r}")
     n_beats = int(n_beats)
     graph.check_genre(genre)
-    _check_temperature(temperature)
+    check_temperature(temperature)
     if dead_end not in ("nearest", "restart"):
         raise GraphError(f"dead_end must be 'nearest' or 'restart', got {dead_end!r}")
     pins: dict[int, KeyMotion] = {}

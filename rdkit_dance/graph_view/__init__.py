@@ -1,0 +1,24 @@
+"""Pictures and a hand-walking editor for the key-motion transition graph (paper 2.2).
+
+- :mod:`.draw`: :func:`draw_graph` (node size = how often the key motion occurs, colour =
+  its main genre, edge width = transition probability, pose thumbnails), the walk strip
+  (:func:`draw_walk_strip`, :func:`walk_strip_png` at a fixed pixel height), the recovery
+  figure (:func:`draw_recovery`) and thumbnails (:func:`tokenizer_thumbnails`,
+  :func:`source_thumbnails`: callables ``node -> joints (J, 3)``).
+- :mod:`.editor`: :class:`WalkEditor`, an ipywidgets app to step a walk by hand, edit the
+  graph, and make and play the dance of the edited walk; every button is also a method.
+
+Both read a graph only through :class:`rdkit_dance.graph.TransitionGraph`'s accessors.
+matplotlib, networkx's layouts, ipywidgets and the pipeline are imported inside functions:
+``import rdkit_dance`` never imports this package.
+"""
+from .draw import (STRIP_HEIGHT, STRIP_POSE_WIDTH, Thumbnails, draw_graph, draw_pose,
+                   draw_recovery, draw_walk_strip, genre_colors, graph_layout, placeholder_png,
+                   pose_png, pose_segments, source_thumbnails, tokenizer_thumbnails,
+                   walk_strip_png, walk_strip_size)
+from .editor import BUTTONS, WalkEditor
+
+__all__ = ["pose_segments", "draw_pose", "draw_graph", "draw_walk_strip", "draw_recovery",
+           "graph_layout", "genre_colors", "tokenizer_thumbnails", "source_thumbnails",
+           "pose_png", "placeholder_png", "walk_strip_png", "walk_strip_size", "STRIP_HEIGHT",
+           "STRIP_POSE_WIDTH", "Thumbnails", "WalkEditor", "BUTTONS"]
