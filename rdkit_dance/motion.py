@@ -18,11 +18,25 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .errors import MotionError
+import warnings
+
+from .errors import MotionError, PlausibilityWarning
+from .fileio import limit, over_limit
 from .skeleton import FPS, NUM_JOINTS, joint_index
 
-__all__ = ["Dance", "MotionError", "validate_joints", "resample_joints", "to_root_relative",
-           "from_root_relative", "windows", "feet_on_floor", "register_io"]
+__all__ = ["Dance", "MotionError", "PlausibilityWarning", "validate_joints", "check_plausible",
+           "figure_extent", "resample_length", "resample_joints", "to_root_relative", "from_root_relative", "windows",
+           "feet_on_floor", "register_io", "MAX_COORD_M", "FIGURE_RANGE_M"]
+
+#: Largest joint coordinate accepted, metres: beyond any stage (1000 km), and where float32
+#: positions lose centimetres. Joints of 1e30 m are refused; a 4 km root path is not.
+MAX_COORD_M = 1e6
+#: Per-frame extent of a human figure, metres (median over frames of the bounding-box
+#: diagonal): SMPL's rest T-pose spans 2.26 m, a crouch about 1 m; outside this range
+#: :func:`check_plausible` warns that the units are probably not metres.
+FIGURE_RANGE_M = (0.3, 4.0)
+#: Unit conversions :func:`check_plausible` suggests: name -> metres per unit.
+_UNIT_GUESSES = {"centimetres": 0.01, "millimetres": 0.001, "inches": 0.0254}
 
 # Readers and writers by file extension. ``formats`` fills these in when it is imported (and
 # ``import rdkit_dance`` imports it), so this module never imports ``formats``: the layering
@@ -54,8 +68,18 @@ def validate_joints(joints: Any, num_joints: int | None = NUM_JOINTS, name: str 
     Raises
     ------
     MotionError
-        On a wrong shape, too few frames, or a NaN/inf value (the message says which frame).
+        On a wrong shape, too few frames, a dtype that is not real numbers (complex,
+        strings, booleans, objects), a NaN/inf value (the message says which frame), or a
+        coordinate beyond :data:`MAX_COORD_M` (not metres of anything human).
+        Whether the figure is human-sized is :func:`check_plausible`'s question.
     """
+    kind = getattr(getattr(joints, "dtype", None), "kind", None)
+    if kind is not None and kind not in "fiu":
+        what = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes",
+                "O": "Python objects", "V": "structured records", "M": "dates",
+                "m": "time deltas"}.get(kind, f"dtype {joints.dtype}")
+        raise MotionError(f"{name}: joints must be real numbers (metres), got {what} "
+                          f"(dtype {joints.dtype})")
     try:
         arr = np.asarray(joints, dtype=np.float32)
     except (TypeError, ValueError) as exc:
@@ -75,7 +99,75 @@ def validate_joints(joints: Any, num_joints: int | None = NUM_JOINTS, name: str 
         frames = np.unique(np.nonzero(bad)[0])
         raise MotionError(f"{name}: {bad.sum()} NaN/inf values, first at frame {frames[0]} "
                           f"({len(frames)} frames affected)")
+    if arr.size:
+        big = float(np.abs(arr).max())
+        if big > MAX_COORD_M:
+            frame = int(np.nonzero((np.abs(arr) > MAX_COORD_M).any(axis=(1, 2)))[0][0])
+            raise MotionError(f"{name}: a joint coordinate of {big:.3g} m (first at frame "
+                              f"{frame}) is not the position of a human figure in metres "
+                              f"(limit {MAX_COORD_M:g} m)")
     return arr
+
+
+def figure_extent(joints: np.ndarray) -> float:
+    """Median over frames of the per-frame bounding-box diagonal of the joints (file units;
+    metres for a dance). SMPL's rest T-pose: 2.26 m."""
+    j = np.asarray(joints)
+    if j.ndim != 3 or j.shape[0] == 0 or j.shape[1] < 2:
+        return float("nan")
+    step = max(1, j.shape[0] // 2048)  # a subsample is plenty for a median
+    s = j[::step].astype(np.float64)
+    return float(np.median(np.linalg.norm(s.max(axis=1) - s.min(axis=1), axis=-1)))
+
+
+def check_plausible(joints: np.ndarray, name: str = "joints", stacklevel: int = 2) -> float:
+    """Warn when a loaded figure is not human-sized in metres; return its extent.
+
+    The readers call this on what they load. The extent (:func:`figure_extent`) of a person
+    is 0.3-4 m (:data:`FIGURE_RANGE_M`); a 50 m figure is most likely in centimetres, a
+    5 mm one was probably scaled twice. Hard errors (NaN, 1e30 m, complex) are
+    :func:`validate_joints`'s.
+
+    Warns
+    -----
+    PlausibilityWarning
+        Naming the extent and the unit conversion that would make it human-sized.
+    """
+    extent = figure_extent(joints)
+    lo, hi = FIGURE_RANGE_M
+    if not np.isfinite(extent) or extent == 0 or lo <= extent <= hi:
+        return extent  # size 0: a placeholder (all zeros), not a unit mistake
+    if extent > hi:
+        unit, f = min(_UNIT_GUESSES.items(), key=lambda kv: abs(np.log(extent * kv[1] / 1.7)))
+        hint = f"if it is in {unit}, multiply the joints by {f:g} ({extent * f:.2f} m)"
+    else:
+        f = 10.0 ** round(float(np.log10(1.7 / extent)))
+        hint = f"was it scaled down? x {f:g} would make it {extent * f:.2f} m"
+    warnings.warn(f"{name}: the figure spans {extent:.3g} m per frame (a person spans "
+                  f"{lo:g}-{hi:g} m): probably not metres; {hint}", PlausibilityWarning,
+                  stacklevel=stacklevel)
+    return extent
+
+
+def resample_length(n_frames: int, fps_in: float, fps_out: float) -> int:
+    """Frames that :func:`resample_joints` returns: ``floor((T - 1) * fps_out / fps_in) + 1``.
+
+    Raises
+    ------
+    MotionError
+        If that is more than the ``MAX_FRAMES`` limit (:mod:`rdkit_dance.fileio`): checked
+        before anything is allocated.
+    """
+    if not (np.isfinite(fps_in) and fps_in > 0 and np.isfinite(fps_out) and fps_out > 0):
+        raise MotionError(f"frame rates must be positive, got {fps_in} -> {fps_out}")
+    if abs(fps_in - fps_out) < 1e-9 or n_frames <= 1:
+        return int(n_frames)
+    duration = (n_frames - 1) / fps_in
+    n = np.floor(duration * fps_out + 1e-6) + 1
+    if not np.isfinite(n) or n > limit("MAX_FRAMES"):
+        raise MotionError(f"resampling {n_frames} frames from {fps_in:g} to {fps_out:g} fps "
+                          "gives " + over_limit("MAX_FRAMES", f"{n:.4g} frames, which"))
+    return int(n)
 
 
 def resample_joints(joints: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.ndarray:
@@ -94,22 +186,29 @@ def resample_joints(joints: np.ndarray, fps_in: float, fps_out: float = FPS) -> 
     -------
     np.ndarray [shape=(T', J, 3)], T' = floor((T - 1) * fps_out / fps_in) + 1
     """
-    if not (np.isfinite(fps_in) and fps_in > 0 and np.isfinite(fps_out) and fps_out > 0):
-        raise MotionError(f"frame rates must be positive, got {fps_in} -> {fps_out}")
     joints = np.asarray(joints)
     T = joints.shape[0]
     if T == 0:
         raise MotionError("cannot resample an empty motion")
+    n_out = resample_length(T, fps_in, fps_out)  # bounded before allocating
     if abs(fps_in - fps_out) < 1e-9 or T == 1:
         return joints.copy()
-    duration = (T - 1) / fps_in
-    n_out = int(np.floor(duration * fps_out + 1e-6)) + 1
-    t_out = np.arange(n_out) / fps_out
-    x = t_out * fps_in
-    i0 = np.clip(np.floor(x).astype(int), 0, T - 1)
-    i1 = np.clip(i0 + 1, 0, T - 1)
-    w = (x - i0)[:, None, None]
-    return ((1.0 - w) * joints[i0] + w * joints[i1]).astype(joints.dtype)
+    if n_out * int(np.prod(joints.shape[1:-1], dtype=np.int64)) > limit("MAX_FRAME_JOINTS"):
+        raise MotionError(f"resampling {T} frames from {fps_in:g} to {fps_out:g} fps gives "
+                          + over_limit("MAX_FRAME_JOINTS",
+                                       f"{n_out} frames x {joints.shape[1]} joints, which"))
+    out = np.empty((n_out,) + joints.shape[1:], dtype=joints.dtype)
+    # In chunks of output frames: the float64 temporaries stay small whatever the length
+    # (each output frame is computed alone, so the result is the same bit for bit).
+    chunk = 8192
+    for a in range(0, n_out, chunk):
+        t_out = np.arange(a, min(a + chunk, n_out)) / fps_out
+        x = t_out * fps_in
+        i0 = np.clip(np.floor(x).astype(int), 0, T - 1)
+        i1 = np.clip(i0 + 1, 0, T - 1)
+        w = (x - i0)[:, None, None]
+        out[a:a + len(t_out)] = ((1.0 - w) * joints[i0] + w * joints[i1]).astype(joints.dtype)
+    return out
 
 
 def to_root_relative(joints: np.ndarray, fps: float = FPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -230,7 +329,11 @@ class Dance:
         for attr in ("beat_frames", "key_frames", "top_codes", "bottom_codes"):
             setattr(self, attr, _as_int_array(getattr(self, attr), attr))
         if self.seed is not None:
-            self.seed = int(self.seed)
+            seed = int(self.seed)
+            if not -2 ** 63 <= seed < 2 ** 63:
+                raise MotionError(f"seed {seed} does not fit in 64 bits (the .npz stores it "
+                                  "as int64)")
+            self.seed = seed
 
     # -- basic facts -------------------------------------------------------------------------
     @property
