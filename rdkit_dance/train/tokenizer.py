@@ -168,7 +168,7 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
                     checkpoint_every: int = 200, progress: bool = True,
                     callback: Callable[[int, dict], None] | None = None,
                     **overrides: Any) -> dict:
-    """Train the VQ-VAE-2 tokenizer on a corpus folder (paper section 2.1, SPEC section 3).
+    """Train the VQ-VAE-2 tokenizer on a corpus folder (paper section 2.1; docs/tokenizer.md).
 
     Stage 1 trains the top part, stage 2 the bottom part with the top frozen. Writes
     ``out_dir/tokenizer.pt`` (load with :meth:`rdkit_dance.vqvae.Tokenizer.load`),
