@@ -25,7 +25,11 @@ dependencies:
   - jupyterlab>=4.0
   - ipykernel>=6.25
   - nbformat>=5.9
+  - anywidget>=0.9
+  - selenium>=4.10
   - pip
   - pip:
       - bvh>=0.3
       - -e .
+      # Interactive 3-D in the notebook player (pyvista's trame plugin); optional:
+      # - pyvista[jupyter]>=0.43

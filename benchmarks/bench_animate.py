@@ -6,10 +6,16 @@ A procedural dance with its music (``rdkit_dance.synth.make_clip``, house style,
 per stage, milliseconds per frame and the real-time factor (seconds of dance per second of
 work). Figures go in docs/animation.md with the command.
 
+``--demo`` instead times what a newcomer waits for: ``rdkit-dance demo`` as a whole process
+(to its video), then the same steps one by one in this process (load the bundle, generate,
+save npz + BVH, the rendering probe, the MP4), and the notebook player's pre-rendering of the
+demo dance (every frame play shows). Figures go in docs/benchmarks.md.
+
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_animate.py               # 30 s dance
     OMP_NUM_THREADS=1 python benchmarks/bench_animate.py --seconds 10 --size 1280 720
+    OMP_NUM_THREADS=1 python benchmarks/bench_animate.py --demo
 """
 from __future__ import annotations
 
@@ -17,6 +23,7 @@ import argparse
 import os
 import platform
 import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -40,7 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="dance length, s")
     ap.add_argument("--size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
     ap.add_argument("--fps", type=float, default=30.0, help="video frame rate")
+    ap.add_argument("--demo", action="store_true", help="time rdkit-dance demo instead")
     args = ap.parse_args(argv)
+    if args.demo:
+        return demo()
 
     import soundfile as sf
 
@@ -64,14 +74,14 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         music = Path(tmp) / "music.wav"
         sf.write(music, track.y, track.sr)
-        n_video = len(animate._frame_indices(dance.n_frames, dance.fps, args.fps))
+        n_video = len(animate.frame_indices(dance.n_frames, dance.fps, args.fps))
 
         # Rendering alone: one scene, every video frame.
         with animate.DanceScene(dance, size=args.size, trail=True) as scene:
             t0 = time.perf_counter()
             scene.render(0)
             t_first = time.perf_counter() - t0
-            idx = animate._frame_indices(dance.n_frames, dance.fps, args.fps)
+            idx = animate.frame_indices(dance.n_frames, dance.fps, args.fps)
             t0, c0 = time.perf_counter(), cpu_s()
             for i in idx[1:]:
                 scene.render(int(i))
@@ -93,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         t0, c0 = time.perf_counter(), cpu_s()
         animate.write_gif(short, Path(tmp) / "d.gif", size=(480, 360), fps=15)
         t_gif, c_gif = time.perf_counter() - t0, cpu_s() - c0
-        n_gif = len(animate._frame_indices(short.n_frames, short.fps, 15))
+        n_gif = len(animate.frame_indices(short.n_frames, short.fps, 15))
         print(f"write_gif 480x360, {n_gif} frames at 15 fps: {t_gif:.1f} s wall, {c_gif:.1f} s "
               f"CPU ({1000 * t_gif / n_gif:.1f} ms/frame wall, "
               f"{(Path(tmp) / 'd.gif').stat().st_size / 1e6:.1f} MB)")
@@ -115,6 +125,58 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Player: built in {t_player:.2f} s; show_frame (render + PNG, 480x360) "
               f"{1000 * t_show:.1f} ms wall, {1000 * c_show:.1f} ms CPU; cached frame "
               f"{1000 * t_cached:.1f} ms")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average {load:.1f} at end")
+    return 0
+
+
+def demo() -> int:
+    """The demo's first-video time: the whole command, then its steps one by one."""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {load:.1f} at start")
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "rdkit_dance.cli", "demo", "--quiet", "--out", tmp],
+                       check=True, stdout=subprocess.DEVNULL,
+                       cwd=Path(__file__).resolve().parents[1])
+        print(f"rdkit-dance demo, whole process to its video: {time.perf_counter() - t0:.1f} s")
+
+        from rdkit_dance.pipeline import generate, load_bundle, sample_clip
+
+        clip = sample_clip()
+        steps = {}
+        t = time.perf_counter()
+        bundle = load_bundle()
+        steps["load bundle"] = time.perf_counter() - t
+        t = time.perf_counter()
+        dance = generate(clip.music, genre=clip.genre, seed=0, bundle=bundle)
+        steps["generate"] = time.perf_counter() - t
+        t = time.perf_counter()
+        dance.save(Path(tmp) / "d.npz")
+        dance.save(Path(tmp) / "d.bvh")
+        steps["save npz + bvh"] = time.perf_counter() - t
+        t = time.perf_counter()
+        animate.check_rendering()
+        steps["rendering probe"] = time.perf_counter() - t
+        t, c0 = time.perf_counter(), cpu_s()
+        animate.write_mp4(dance, Path(tmp) / "d.mp4", music=clip.music, size=(640, 480), fps=30)
+        steps["write_mp4 640x480 30 fps"] = time.perf_counter() - t
+        n = len(animate.frame_indices(dance.n_frames, dance.fps, 30))
+        for name, sec in steps.items():
+            print(f"  {name:26s} {sec:6.2f} s")
+        print(f"  ({n} video frames for a {dance.duration:.1f} s dance: "
+              f"{1000 * steps['write_mp4 640x480 30 fps'] / n:.1f} ms/frame wall, "
+              f"{cpu_s() - c0:.1f} s CPU incl. ffmpeg)")
+        t = time.perf_counter()
+        player = animate.Player(dance, music=clip.music, backend="static")
+        t_build = time.perf_counter() - t
+        t = time.perf_counter()
+        player.prerender()
+        t_pre = time.perf_counter() - t
+        print(f"Player on the demo dance: built in {t_build:.2f} s, pre-rendered its "
+              f"{player.rendered} play frames (480x360) in {t_pre:.1f} s")
+        player.close()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average {load:.1f} at end")
     return 0

@@ -9,6 +9,8 @@ from __future__ import annotations
 import ctypes.util
 import re
 import subprocess
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -69,7 +71,7 @@ def leftovers(folder) -> list[str]:
 
 
 def ffmpeg_info(path) -> str:
-    exe = animate._ffmpeg()
+    exe = animate.ffmpeg_exe()
     return subprocess.run([exe, "-hide_banner", "-i", str(path)], capture_output=True,
                           text=True).stderr
 
@@ -85,25 +87,24 @@ def duration_s(path) -> float:
 # check_rendering: never segfault the caller
 # ---------------------------------------------------------------------------------------------
 
-def test_probe_crash_becomes_clear_error(monkeypatch):
-    # A probe that dies of SIGSEGV, as vtk does without EGL/OSMesa: the caller survives and
-    # gets a RuntimeError naming the packages to install.
-    monkeypatch.setattr(animate, "_PROBE", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)")
-    monkeypatch.setenv("VTK_DEFAULT_OPENGL_WINDOW", "probe-crash-test")  # own cache entry
-    with pytest.raises(RuntimeError, match="libegl1 libegl-mesa0 libgl1-mesa-dri") as err:
-        animate.check_rendering(refresh=True)
-    assert "segmentation fault" in str(err.value)
-    assert isinstance(err.value, animate.RenderingUnavailable)
-    assert animate.rendering_available() is False  # cached, no second probe needed
-
-
 @pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None,
                     reason="OSMesa is installed, so the OSMesa window would work")
 def test_missing_osmesa_is_reported_not_crashed(monkeypatch):
-    # The real failure: vtk asked for OSMesa on a machine without it segfaults; we report it.
+    # The real failure: vtk asked for OSMesa on a machine without it segfaults; the caller
+    # survives and gets a RuntimeError naming the packages to install.
     monkeypatch.setenv("VTK_DEFAULT_OPENGL_WINDOW", "vtkOSOpenGLRenderWindow")
-    with pytest.raises(animate.RenderingUnavailable, match="OSMesa"):
+    with pytest.raises(RuntimeError, match="libegl1 libegl-mesa0 libgl1-mesa-dri") as err:
         animate.check_rendering(refresh=True)
+    assert isinstance(err.value, animate.RenderingUnavailable)
+    assert "OSMesa" in str(err.value) and "segmentation fault" in str(err.value)
+    assert "\x1b[" not in str(err.value)  # vtk's terminal colours stripped
+    assert animate.rendering_available() is False  # cached, no second probe needed
+
+
+def test_hung_probe_is_reported(monkeypatch):
+    monkeypatch.setenv("VTK_DEFAULT_OPENGL_WINDOW", "probe-timeout-test")  # own cache entry
+    with pytest.raises(animate.RenderingUnavailable, match="hung"):
+        animate.check_rendering(refresh=True, timeout=0.01)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -113,7 +114,7 @@ def test_missing_osmesa_is_reported_not_crashed(monkeypatch):
 def test_dancer_mesh_capsules_follow_the_bones():
     joints = rest_pose()
     mesh = animate.dancer_mesh(joints)
-    body = animate._body()
+    body = animate.body_template()
     assert mesh.n_points == body.n_points
     assert mesh.point_data["rgb"].dtype == np.uint8
     nrm = mesh.point_data["Normals"]
@@ -170,15 +171,15 @@ def test_bad_view_and_size():
     with pytest.raises(ValueError, match="unknown view"):
         animate.frame_camera(rest_pose(), view="diagonal")
     with pytest.raises(ValueError, match="between 16 and 8192"):
-        animate._check_size((8, 480))
-    assert animate._check_size((650, 490), multiple=16) == (656, 496)
-    assert animate._check_size((641, 479), multiple=16) == (640, 480)
+        animate.check_size((8, 480))
+    assert animate.check_size((650, 490), multiple=16) == (656, 496)
+    assert animate.check_size((641, 479), multiple=16) == (640, 480)
 
 
 def test_frame_indices_match_time():
-    idx = animate._frame_indices(60, 60.0, 30.0)
+    idx = animate.frame_indices(60, 60.0, 30.0)
     assert len(idx) == 30 and np.array_equal(idx, np.arange(0, 60, 2))
-    idx = animate._frame_indices(100, 60.0, 24.0)  # non-integer ratio: nearest in time
+    idx = animate.frame_indices(100, 60.0, 24.0)  # non-integer ratio: nearest in time
     assert len(idx) == 40 and idx[-1] <= 99
     np.testing.assert_allclose(idx / 60.0, np.arange(40) / 24.0, atol=0.5 / 60 + 1e-12)
 
@@ -351,62 +352,145 @@ def test_existing_output_survives_a_failed_write(tmp_path):
 # Player
 # ---------------------------------------------------------------------------------------------
 
-def test_player_updates_image_timeline_and_slider(rendering, dance, music, monkeypatch):
-    widgets = pytest.importorskip("ipywidgets")
-    player = animate.Player(dance, music=music, size=(160, 128), backend="static")
+def decode_png(png: bytes) -> np.ndarray:
+    import imageio.v3 as iio
+
+    return iio.imread(png)[..., :3]
+
+
+def test_render_thread_runs_most_urgent_first_and_hands_back_errors():
+    worker = animate.RenderThread(name="test-render-thread")
+    gate, order = threading.Event(), []
+    worker.submit(gate.wait)                       # hold the worker while we queue
+    futures = [worker.submit(order.append, f"pre{k}", priority=1) for k in range(3)]
+    futures.append(worker.submit(order.append, "scrub", priority=0))
+    gate.set()
+    for f in futures:
+        f.result(timeout=10)
+    assert order == ["scrub", "pre0", "pre1", "pre2"]  # equal priority keeps its order
+    with pytest.raises(ZeroDivisionError):
+        worker.call(lambda: 1 / 0)
+    # The worker survives an error, and a call made from the worker runs at once.
+    assert worker.call(lambda: worker.call(threading.current_thread)) is worker.thread
+    assert animate.gl_thread() is animate.gl_thread()
+
+
+def test_player_frame_from_another_thread_equals_main_thread(rendering, dance):
+    # ipykernel 7 under JupyterLab's default commsOverSubshells calls widget callbacks on a
+    # subshell thread. Before the GL thread, a frame rendered there was coloured noise (vtk:
+    # "attempt to add attribute without a handleless buffer"); now every thread gets the
+    # frame the main thread gets.
+    pytest.importorskip("anywidget")
+    with animate.DanceScene(dance, size=(160, 128), trail=True) as scene:  # main thread
+        expected = {f: scene.render(f) for f in (30, 45, 12)}
+    player = animate.Player(dance, size=(160, 128), backend="static")
     try:
-        assert isinstance(player.widget, widgets.VBox)
-        assert player.image in player.widget.children
-        assert player.audio is not None and player.audio in player.widget.children
-        assert player.play.max == dance.n_frames - 1 and player.play.step == 4
-        png0 = player.image.value
-        assert png0[:8] == b"\x89PNG\r\n\x1a\n"
-        player.show_frame(30)
-        assert player.frame == 30 and player.slider.value == 30
-        assert player.image.value != png0
-        assert player.timeline.value.count("<line") >= len(dance.beat_frames) + 1
-        player.slider.value = 0  # what the play button and a drag do
-        assert player.frame == 0 and player.image.value == png0
-        with pytest.raises(IndexError):
-            player.show_frame(dance.n_frames)
-        monkeypatch.setattr(animate, "_PLAYER_CACHE_FRAMES", 3)  # bounded memory
-        for f in (1, 2, 3, 4, 5):
+        got = {}
+
+        def scrub(f):
             player.show_frame(f)
-        assert list(player._cache) == [3, 4, 5]
+            got[f] = decode_png(player.image)
+            return player.render(f)
+
+        with ThreadPoolExecutor(max_workers=3) as pool:
+            direct = dict(zip(expected, pool.map(scrub, expected)))
+        for f in expected:
+            assert np.array_equal(got[f], expected[f]), f"frame {f} differs off the main thread"
+            assert np.array_equal(direct[f], expected[f])
     finally:
         player.close()
 
 
+def test_player_shows_frames_and_sends_them(rendering, dance, music, monkeypatch):
+    pytest.importorskip("anywidget")
+    player = animate.Player(dance, music=music, size=(160, 128), playback_fps=15,
+                            backend="static")
+    try:
+        sent = []
+        monkeypatch.setattr(player.widget, "send",
+                            lambda content, buffers=None: sent.append((content, buffers)))
+        assert player.step == 4 and player.widget.step == 4 and player.widget.n_frames == 60
+        assert player.widget.beat_frames == [0, 30] and player.widget.key_frames == [0]
+        assert player.widget.audio == open(music, "rb").read()
+        assert player.widget.audio_type == "audio/wav"
+        png0 = player.image
+        assert png0[:8] == b"\x89PNG\r\n\x1a\n" and player.frame == 0
+        player.show_frame(30)
+        assert player.frame == 30 and player.widget.frame == 30
+        assert player.image != png0
+        content, buffers = sent[-1]
+        assert content["type"] == "frame" and content["frame"] == 30
+        assert buffers == [player.image]
+        player.show_frame(-60)  # negative counts from the end; the cached frame comes back
+        assert player.frame == 0 and player.image == png0
+        with pytest.raises(IndexError):
+            player.show_frame(dance.n_frames)
+        player.widget.frame = 8  # where the browser settled after a scrub
+        assert player.frame == 8
+    finally:
+        player.close()
+
+
+def test_player_prerenders_every_played_frame(rendering, dance):
+    pytest.importorskip("anywidget")
+    player = animate.Player(dance, size=(96, 64), playback_fps=20, backend="static")
+    try:
+        assert player.step == 3
+        player.prerender(timeout=120)
+        assert player.rendered == len(range(0, dance.n_frames, 3)) == 20
+        player.show_frame(31)  # off the play grid: rendered on demand, not counted
+        assert player.rendered == 20 and player.frame == 31
+    finally:
+        player.close()
+
+
+def test_audio_payload_converts_what_browsers_may_not_play(music, tmp_path):
+    data, kind = animate.audio_payload(music)
+    assert kind == "audio/wav" and data == open(music, "rb").read()
+    odd = tmp_path / "beep.snd"  # a name browsers have no type for: converted to WAV
+    odd.write_bytes(data)
+    data2, kind2 = animate.audio_payload(odd)
+    assert kind2 == "audio/wav" and data2[:4] == b"RIFF" and data2[8:12] == b"WAVE"
+
+
 def test_player_bad_inputs(dance, tmp_path):
-    pytest.importorskip("ipywidgets")
+    pytest.importorskip("anywidget")
     with pytest.raises(FileNotFoundError, match="nope.ogg"):
         animate.Player(dance, music=tmp_path / "nope.ogg")
     with pytest.raises(ValueError, match="backend"):
         animate.Player(dance, backend="vr-headset")
+    with pytest.raises(ValueError, match="playback_fps"):
+        animate.Player(dance, playback_fps=0)
+    with pytest.raises(ValueError, match="cache_frames"):
+        animate.Player(dance, cache_frames=0)
+    with pytest.raises(MotionError, match="24 joints"):
+        animate.Player(np.zeros((10, 23, 3)))
 
 
-def test_player_backend_choice(monkeypatch):
-    monkeypatch.setattr(pv.global_theme, "jupyter_backend", "static")
-    assert animate._theme_backend() == "static"  # reads pv.set_jupyter_backend's setting
-    monkeypatch.setattr(animate, "_trame_available", lambda: False)
-    assert animate.Player._pick_backend(None) == "static"
-    assert animate.Player._pick_backend("static") == "static"
+@pytest.mark.skipif(animate.trame_available(), reason="trame is installed here")
+def test_player_without_trame_is_static_and_says_how_to_get_it(dance, monkeypatch):
+    pytest.importorskip("anywidget")
     with pytest.raises(ImportError, match=r"pyvista\[jupyter\]"):
-        animate.Player._pick_backend("trame")
-    monkeypatch.setattr(animate, "_trame_available", lambda: True)
-    monkeypatch.setattr(animate, "_theme_backend", lambda: "static")  # what lessons set
-    assert animate.Player._pick_backend(None) == "static"
-    for setting in ("trame", None):  # asked for, or pyvista's auto
-        monkeypatch.setattr(animate, "_theme_backend", lambda: setting)
-        assert animate.Player._pick_backend(None) == "trame"
+        animate.Player(dance, backend="trame")
+
+
+def test_player_follows_pyvistas_backend_setting(rendering, dance, monkeypatch):
+    pytest.importorskip("anywidget")
+    # The lessons call pv.set_jupyter_backend("static"): the static picture, trame or not.
+    monkeypatch.setattr(pv.global_theme, "jupyter_backend", "static")
+    player = animate.Player(dance, size=(96, 64))
+    try:
+        assert player.backend == "static"
+    finally:
+        player.close()
 
 
 def test_follow_path_smoothing_keeps_a_steady_walk_exact():
     # Point-reflection padding: a constant-velocity path is unchanged up to both ends, so the
     # camera does not lag behind a dancer still walking when the clip ends.
     walk = np.stack([np.linspace(0.0, 6.0, 240), np.linspace(1.0, -1.0, 240)], axis=1)
-    np.testing.assert_allclose(animate._smooth_path(walk, sigma=30.0), walk, atol=1e-9)
+    np.testing.assert_allclose(animate.smooth_path(walk, sigma=30.0), walk, atol=1e-9)
     jitter = walk + 0.05 * np.sin(np.arange(240))[:, None]  # fast wobble: smoothed away
-    err = np.abs(animate._smooth_path(jitter, sigma=30.0) - walk)
+    err = np.abs(animate.smooth_path(jitter, sigma=30.0) - walk)
     assert err[60:-60].max() < 0.002
     assert err.max() < 0.025  # at the ends the wobble is damped, not removed: pinned to the dancer
