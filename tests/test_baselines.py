@@ -13,6 +13,7 @@ torch = pytest.importorskip("torch")
 
 from rdkit_dance import baselines as bl  # noqa: E402
 from rdkit_dance.motion import Dance  # noqa: E402
+from rdkit_dance.train.ar import ARSequence, train_ar_on_sequences  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -196,7 +197,7 @@ def _sequences(n=3, length=80, seed=0, k_top=8, k_bottom=12):
         bottom = (3 * (i % 4) + top[i // 4] % 3) % k_bottom
         music = np.zeros((length, 4), np.float32)
         music[::8, 1] = 1.0
-        seqs.append(bl.ARSequence(top, bottom, music, ["a", "b"][k % 2], f"s{k}"))
+        seqs.append(ARSequence(top, bottom, music, ["a", "b"][k % 2], f"s{k}"))
     return seqs
 
 
@@ -225,7 +226,7 @@ def test_ar_forward_shapes_and_causality():
 def test_ar_tiny_overfit_lowers_the_loss_and_round_trips(tmp_path):
     cfg = bl.ARConfig(k_top=8, k_bottom=12, genres=("a", "b"), n_layer=1, n_embd=32, n_head=4,
                       context=32, steps=60, batch_size=8, lr=3e-3, dropout=0.0)
-    model, m = bl.train_ar_on_sequences(_sequences(), tmp_path / "ar", cfg, seed=0,
+    model, m = train_ar_on_sequences(_sequences(), tmp_path / "ar", cfg, seed=0,
                                         progress=False)
     assert m["steps"] == 60
     assert m["last_loss"] < 0.7 * m["first_loss"]
@@ -279,10 +280,10 @@ def test_ar_dance_valid(bundle, music):
 def test_ar_training_bad_input(tmp_path):
     cfg = bl.ARConfig(k_top=8, k_bottom=12, n_layer=1, n_embd=32, context=200, steps=2)
     with pytest.raises(bl.BaselineError, match="context"):
-        bl.train_ar_on_sequences(_sequences(), tmp_path / "x", cfg, progress=False)
+        train_ar_on_sequences(_sequences(), tmp_path / "x", cfg, progress=False)
     cfg = bl.ARConfig(k_top=2, k_bottom=12, n_layer=1, n_embd=32, context=16, steps=2)
     with pytest.raises(bl.BaselineError, match="outside the codebooks"):
-        bl.train_ar_on_sequences(_sequences(), tmp_path / "y", cfg, progress=False)
+        train_ar_on_sequences(_sequences(), tmp_path / "y", cfg, progress=False)
     with pytest.raises(ValueError, match="divisible"):
         bl.ARConfig(n_embd=30, n_head=4)
     with pytest.raises(ValueError, match="preset"):
