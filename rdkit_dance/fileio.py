@@ -133,11 +133,10 @@ def limits(**overrides: float) -> Iterator[None]:
 
 def over_limit(name: str, what: str) -> str:
     """The tail of a message about a limit: ``"<what> is more than the limit of N (set
-    RDKIT_DANCE_NAME=... to raise it)"``."""
+    RDKIT_DANCE_NAME to raise it)"``."""
     v = limit(name)
     shown = f"{int(v):,}" if float(v).is_integer() else f"{v:g}"
-    return (f"{what} is more than the limit of {shown} (set RDKIT_DANCE_{name}=<larger> "
-            f"or use rdkit_dance.fileio.limits({name}=...) to raise it)")
+    return f"{what} is more than the limit of {shown} (set RDKIT_DANCE_{name} to raise it)"
 
 
 def check_file_size(path: Path, error: type[RdkitDanceError], name: str = "MAX_FILE_BYTES"

@@ -253,10 +253,11 @@ def _fps(fps: float, path: Path, what: str) -> float:
         raise FormatError(f"{path}: {what} {fps!r} must be a positive number of frames per "
                           "second")
     if fps < lo:
-        raise FormatError(f"{path}: {what} {fps:g} is below {lo:g} frames per second (set "
-                          "RDKIT_DANCE_MIN_FPS to accept it)")
+        raise FormatError(f"{path}: {what} {fps:g} is fewer than {lo:g} frame per second "
+                          "(set RDKIT_DANCE_MIN_FPS to accept it)")
     if fps > hi:
-        raise FormatError(f"{path}: " + over_limit("MAX_FPS", f"{what} {fps:g}"))
+        raise FormatError(f"{path}: {what} {fps:g} is more than {hi:g} frames per second "
+                          "(set RDKIT_DANCE_MAX_FPS to accept it)")
     return float(fps)
 
 

@@ -13,7 +13,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import FormatError
-from ..motion import Dance, MotionError, validate_joints
+from ..motion import Dance, MotionError, check_plausible, validate_joints
 from ..skeleton import (JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, REST_POSITIONS, axis_angle_to_matrix,
                         complete_smpl24)
 from .parse import BvhData, bvh_forward_kinematics, parse_bvh
@@ -287,15 +287,19 @@ def read_bvh(path: str | Path, fps: float | None = None, scale: Any = "auto",
     """
     path = Path(path)
     bvh = parse_bvh(path)
-    pos, _ = bvh_forward_kinematics(bvh)
+    pos, _ = bvh_forward_kinematics(bvh, rotations=False)
     meta: dict[str, Any] = {"source": "bvh", "file": str(path), "source_fps": bvh.fps,
                             "source_frames": bvh.n_frames,
                             "source_joints": [n for n, e in zip(bvh.names, bvh.is_end) if not e]}
     if mapping is None or mapping == "none":
         meta.update(source_skeleton="unmapped", joint_names=list(bvh.names))
-        dance = Dance(joints=pos, fps=bvh.fps, name=path.stem, meta=meta)
-        return dance.resample(fps) if fps else dance
+        try:
+            dance = Dance(joints=pos, fps=bvh.fps, name=path.stem, meta=meta)
+        except MotionError as exc:
+            raise FormatError(f"{path}: {exc}") from None
+        return _resampled(dance, fps, path)
     joints, profile, how = _map_bvh(bvh, pos, mapping)
+    del pos
     R, up_axis = _up_rotation(joints, up)
     joints = joints @ R.T
     factor, units, resized = _auto_scale(figure_size(joints), scale, str(path))
@@ -307,4 +311,15 @@ def read_bvh(path: str | Path, fps: float | None = None, scale: Any = "auto",
                       name=path.stem, meta=meta)
     except MotionError as exc:
         raise FormatError(str(exc)) from None
-    return dance.resample(fps) if fps else dance
+    check_plausible(dance.joints, str(path), stacklevel=3)
+    return _resampled(dance, fps, path)
+
+
+def _resampled(dance: Dance, fps: float | None, path: Path) -> Dance:
+    """``dance`` at ``fps`` (the frame count checked against the limits first)."""
+    if not fps:
+        return dance
+    try:
+        return dance.resample(fps)
+    except MotionError as exc:
+        raise FormatError(f"{path}: {exc}") from None

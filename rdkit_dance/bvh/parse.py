@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError
+from ..fileio import check_file_size, limit, over_limit
 
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
@@ -142,6 +143,12 @@ def _show(tok: str) -> str:
 def parse_bvh(path: str | Path) -> BvhData:
     """Parse a BVH file without interpreting it.
 
+    Sizes are checked before they are allocated (limits of :mod:`rdkit_dance.fileio`): the
+    file size (``MAX_FILE_BYTES``), the nesting depth (``MAX_DEPTH``; the hierarchy is
+    parsed with an explicit stack, so depth never meets Python's recursion limit), the
+    number of joints (``MAX_JOINTS``), frames (``MAX_FRAMES``) and frames x joints
+    (``MAX_FRAME_JOINTS``), and the frame rate (``MIN_FPS``-``MAX_FPS``).
+
     Parameters
     ----------
     path : str or Path
@@ -158,16 +165,19 @@ def parse_bvh(path: str | Path) -> BvhData:
         On anything malformed; the message names the file, the line and the problem
         (missing HIERARCHY or MOTION, unbalanced braces, a CHANNELS count that does not match
         the names listed, an unknown channel, a non-numeric or non-finite value, a frame with
-        the wrong number of values, fewer frames than ``Frames:`` says).
+        the wrong number of values, fewer frames than ``Frames:`` says, a size over a limit).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
+    check_file_size(path, FormatError)
     raw = path.read_bytes()
     if b"\0" in raw[:4096]:
         raise FormatError(f"{path}: binary data, not a BVH text file")
     text = raw.decode("utf-8", errors="replace")
+    del raw
     lines = text.splitlines()
+    del text
     where = str(path)
 
     first = next(((n, ln.split()[0]) for n, ln in enumerate(lines, 1) if ln.strip()), None)
@@ -177,77 +187,7 @@ def parse_bvh(path: str | Path) -> BvhData:
         raise FormatError(f"{where}: line {first[0]}: expected 'HIERARCHY' (the first word of "
                           f"a BVH file), found {first[1][:40]!r}")
     tokens = _Tokens(lines[first[0]:], where, first_line=first[0] + 1)
-
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[tuple[float, float, float]] = []
-    channels: list[list[str]] = []
-    is_end: list[bool] = []
-
-    def node(parent: int, kind: str, name: str, line: int) -> None:
-        idx = len(names)
-        names.append(name)
-        parents.append(parent)
-        offsets.append((0.0, 0.0, 0.0))
-        channels.append([])
-        is_end.append(kind == "End")
-        tokens.expect("{", f"after {kind} {name}")
-        have_offset = False
-        while True:
-            tok, n = tokens.take()
-            if tok == "}":
-                break
-            if tok == "OFFSET":
-                offsets[idx] = tuple(tokens.number(f"in OFFSET of {name}") for _ in range(3))
-                have_offset = True
-            elif tok == "CHANNELS" and kind != "End":
-                count_tok, cn = tokens.take()
-                try:
-                    count = int(count_tok)
-                except ValueError:
-                    raise FormatError(f"{where}: line {cn}: CHANNELS of {name} needs a count, "
-                                      f"found {_show(count_tok)}") from None
-                if not 0 <= count <= 64:
-                    raise FormatError(f"{where}: line {cn}: CHANNELS count {count} of {name} "
-                                      "is out of range")
-                chans = []
-                while len(chans) < count and tokens.peek()[0] in _CHANNELS:
-                    chans.append(tokens.take()[0])
-                if len(chans) != count:
-                    nxt, nn = tokens.peek()
-                    if nn == cn and not nxt.startswith("\0") and nxt not in ("{", "}"):
-                        raise FormatError(f"{where}: line {nn}: unknown channel {_show(nxt)} "
-                                          f"in {name} (use Xposition ... Zrotation)")
-                    raise FormatError(f"{where}: line {cn}: CHANNELS of {name} says {count} "
-                                      f"but lists {len(chans)} channel names")
-                channels[idx] = chans
-            elif tok in ("JOINT", "End") and kind != "End":
-                if tok == "End":
-                    site, sn = tokens.take()
-                    if site != "Site":
-                        raise FormatError(f"{where}: line {sn}: expected 'End Site', found "
-                                          f"'End {_show(site)[1:-1]}'")
-                    node(idx, "End", f"{name}_end", sn)
-                else:
-                    child, cl = tokens.take()
-                    node(idx, "JOINT", child[1:], cl)
-            elif tok.startswith("<end"):
-                raise FormatError(f"{where}: line {n}: {kind} {name} (opened on line {line}) "
-                                  "is never closed: missing '}' (or the file is truncated)")
-            else:
-                raise FormatError(f"{where}: line {n}: unexpected {_show(tok)} in {kind} "
-                                  f"{name}")
-        if not have_offset:
-            raise FormatError(f"{where}: line {line}: {kind} {name} has no OFFSET")
-
-    while True:
-        tok, n = tokens.take()
-        if tok.startswith("<end"):
-            break
-        if tok != "ROOT":
-            raise FormatError(f"{where}: line {n}: expected ROOT or MOTION, found {_show(tok)}")
-        name, ln = tokens.take()
-        node(-1, "ROOT", name[1:], ln)
+    names, parents, offsets, channels, is_end = _parse_hierarchy(tokens, where)
     if not names:
         raise FormatError(f"{where}: HIERARCHY has no ROOT joint")
     if tokens.motion_line is None:
@@ -262,6 +202,7 @@ def parse_bvh(path: str | Path) -> BvhData:
     # ---- MOTION: "Frames: N", "Frame Time: t", then one line of values per frame.
     body = [(n, ln) for n, ln in enumerate(lines[tokens.motion_line:], tokens.motion_line + 1)
             if ln.strip()]
+    del lines
     if len(body) < 2:
         raise FormatError(f"{where}: line {tokens.motion_line}: MOTION needs 'Frames:' and "
                           "'Frame Time:' lines")
@@ -272,22 +213,20 @@ def parse_bvh(path: str | Path) -> BvhData:
     try:
         n_frames = int(m.group(1))
     except ValueError:
-        raise FormatError(f"{where}: line {fn}: frame count {m.group(1)!r} is not an "
+        raise FormatError(f"{where}: line {fn}: frame count {m.group(1)[:40]!r} is not an "
                           "integer") from None
     if n_frames <= 0:
         raise FormatError(f"{where}: line {fn}: Frames: {n_frames}; a dance needs at least "
                           "one frame")
+    if n_frames > limit("MAX_FRAMES"):
+        raise FormatError(f"{where}: line {fn}: " + over_limit("MAX_FRAMES",
+                                                             f"'Frames: {n_frames}'"))
+    check_cells(n_frames, len(names), where)
     m = re.match(r"\s*Frame\s+Time:\s*(\S+)\s*$", tline)
     if not m:
         raise FormatError(f"{where}: line {tn}: expected 'Frame Time: seconds', found "
                           f"{tline.strip()[:40]!r}")
-    try:
-        frame_time = float(m.group(1))
-    except ValueError:
-        frame_time = float("nan")
-    if not (math.isfinite(frame_time) and frame_time > 0):
-        raise FormatError(f"{where}: line {tn}: Frame Time {m.group(1)!r} must be a positive "
-                          "number of seconds")
+    frame_time = _frame_time(m.group(1), where, tn)
     data = body[2:]
     if len(data) < n_frames:
         last = data[-1][0] if data else tn
@@ -297,28 +236,160 @@ def parse_bvh(path: str | Path) -> BvhData:
         warnings.warn(f"{where}: {len(data) - n_frames} lines after the {n_frames} frames "
                       "that 'Frames:' declares are ignored", stacklevel=2)
         data = data[:n_frames]
-    rows = [ln.split() for _, ln in data]
-    for i, (row, (n, _)) in enumerate(zip(rows, data)):
-        if len(row) != n_channels:
-            raise FormatError(f"{where}: line {n}: frame {i} has {len(row)} values, the "
-                              f"hierarchy declares {n_channels} channels")
+    del body
+    motion = _motion_table(data, n_channels, where)
+    return BvhData(names, parents, np.asarray(offsets, dtype=np.float64), channels,
+                   channel_start, is_end, frame_time, motion, where)
+
+
+def check_cells(n_frames: int, n_nodes: int, where: str) -> None:
+    """FormatError when frames x nodes is over ``MAX_FRAME_JOINTS`` (what forward kinematics
+    would allocate, 24 bytes of float64 positions per cell)."""
+    if n_frames * n_nodes > limit("MAX_FRAME_JOINTS"):
+        raise FormatError(f"{where}: " + over_limit(
+            "MAX_FRAME_JOINTS", f"{n_frames:,} frames x {n_nodes:,} joints and End Sites"))
+
+
+def _frame_time(tok: str, where: str, line: int) -> float:
+    """Seconds per frame, inside the MIN_FPS-MAX_FPS limits (compared as times, so a
+    ``5e-324`` never becomes an infinite frame rate)."""
     try:
-        motion = np.array(rows, dtype=np.float64).reshape(n_frames, n_channels)
+        frame_time = float(tok)
     except ValueError:
-        for i, (row, (n, _)) in enumerate(zip(rows, data)):
-            for tok in row:
-                try:
-                    float(tok)
-                except ValueError:
-                    raise FormatError(f"{where}: line {n}: non-numeric value {tok[:20]!r} in "
-                                      f"frame {i}") from None
-        raise
+        frame_time = float("nan")
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        raise FormatError(f"{where}: line {line}: Frame Time {tok[:40]!r} must be a positive "
+                          "number of seconds")
+    lo, hi = limit("MIN_FPS"), limit("MAX_FPS")
+    if frame_time > 1.0 / lo:
+        raise FormatError(f"{where}: line {line}: Frame Time {tok[:40]} s is fewer than "
+                          f"{lo:g} frame per second (set RDKIT_DANCE_MIN_FPS to accept it)")
+    if frame_time < 1.0 / hi:
+        raise FormatError(f"{where}: line {line}: Frame Time {tok[:40]} s is more than "
+                          f"{hi:g} frames per second (set RDKIT_DANCE_MAX_FPS to accept it)")
+    return frame_time
+
+
+def _parse_hierarchy(tokens: _Tokens, where: str
+                     ) -> tuple[list[str], list[int], list[tuple], list[list[str]], list[bool]]:
+    """ROOT/JOINT/End Site blocks, depth first, with an explicit stack of open blocks."""
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[tuple[float, float, float]] = []
+    channels: list[list[str]] = []
+    is_end: list[bool] = []
+    stack: list[list] = []  # [index, kind, name, opening line, has OFFSET]
+    max_depth, max_nodes = limit("MAX_DEPTH"), limit("MAX_JOINTS")
+
+    def open_node(parent: int, kind: str, name: str, line: int) -> None:
+        if len(stack) >= max_depth:
+            raise FormatError(f"{where}: line {line}: " + over_limit(
+                "MAX_DEPTH", f"joints nested {len(stack) + 1} deep"))
+        if len(names) >= max_nodes:
+            raise FormatError(f"{where}: line {line}: " + over_limit(
+                "MAX_JOINTS", f"{len(names) + 1} joints and End Sites"))
+        names.append(name)
+        parents.append(parent)
+        offsets.append((0.0, 0.0, 0.0))
+        channels.append([])
+        is_end.append(kind == "End")
+        tokens.expect("{", f"after {kind} {name}")
+        stack.append([len(names) - 1, kind, name, line, False])
+
+    while True:
+        if not stack:
+            tok, n = tokens.take()
+            if tok.startswith("<end"):
+                break
+            if tok != "ROOT":
+                raise FormatError(f"{where}: line {n}: expected ROOT or MOTION, found "
+                                  f"{_show(tok)}")
+            name, ln = tokens.take()
+            open_node(-1, "ROOT", name[1:], ln)
+            continue
+        idx, kind, name, line, _ = top = stack[-1]
+        tok, n = tokens.take()
+        if tok == "}":
+            stack.pop()
+            if not top[4]:
+                raise FormatError(f"{where}: line {line}: {kind} {name} has no OFFSET")
+        elif tok == "OFFSET":
+            offsets[idx] = tuple(tokens.number(f"in OFFSET of {name}") for _ in range(3))
+            top[4] = True
+        elif tok == "CHANNELS" and kind != "End":
+            channels[idx] = _channel_list(tokens, name, where)
+        elif tok in ("JOINT", "End") and kind != "End":
+            if tok == "End":
+                site, sn = tokens.take()
+                if site != "Site":
+                    raise FormatError(f"{where}: line {sn}: expected 'End Site', found "
+                                      f"'End {_show(site)[1:-1]}'")
+                open_node(idx, "End", f"{name}_end", sn)
+            else:
+                child, cl = tokens.take()
+                open_node(idx, "JOINT", child[1:], cl)
+        elif tok.startswith("<end"):
+            raise FormatError(f"{where}: line {n}: {kind} {name} (opened on line {line}) "
+                              "is never closed: missing '}' (or the file is truncated)")
+        else:
+            raise FormatError(f"{where}: line {n}: unexpected {_show(tok)} in {kind} {name}")
+    return names, parents, offsets, channels, is_end
+
+
+def _channel_list(tokens: _Tokens, name: str, where: str) -> list[str]:
+    """The channel names after ``CHANNELS``: a count, then that many known names."""
+    count_tok, cn = tokens.take()
+    try:
+        count = int(count_tok)
+    except ValueError:
+        raise FormatError(f"{where}: line {cn}: CHANNELS of {name} needs a count, "
+                          f"found {_show(count_tok)}") from None
+    if not 0 <= count <= 64:
+        raise FormatError(f"{where}: line {cn}: CHANNELS count {count} of {name} "
+                          "is out of range")
+    chans = []
+    while len(chans) < count and tokens.peek()[0] in _CHANNELS:
+        chans.append(tokens.take()[0])
+    if len(chans) != count:
+        nxt, nn = tokens.peek()
+        if nn == cn and not nxt.startswith("\0") and nxt not in ("{", "}"):
+            raise FormatError(f"{where}: line {nn}: unknown channel {_show(nxt)} "
+                              f"in {name} (use Xposition ... Zrotation)")
+        raise FormatError(f"{where}: line {cn}: CHANNELS of {name} says {count} "
+                          f"but lists {len(chans)} channel names")
+    return chans
+
+
+def _motion_table(data: list[tuple[int, str]], n_channels: int, where: str) -> np.ndarray:
+    """Frame lines -> (T, C) float64, parsed in blocks so the text's tokens never all sit in
+    memory at once (a BVH of T frames costs 8 T C bytes here, not 60 T C)."""
+    n_frames = len(data)
+    motion = np.empty((n_frames, n_channels), dtype=np.float64)
+    block = 2048
+    for a in range(0, n_frames, block):
+        part = data[a:a + block]
+        rows = [ln.split() for _, ln in part]
+        for i, (row, (n, _)) in enumerate(zip(rows, part)):
+            if len(row) != n_channels:
+                raise FormatError(f"{where}: line {n}: frame {a + i} has {len(row)} values, "
+                                  f"the hierarchy declares {n_channels} channels")
+        try:
+            motion[a:a + len(part)] = np.array(rows, dtype=np.float64).reshape(
+                len(part), n_channels)
+        except ValueError:
+            for i, (row, (n, _)) in enumerate(zip(rows, part)):
+                for tok in row:
+                    try:
+                        float(tok)
+                    except ValueError:
+                        raise FormatError(f"{where}: line {n}: non-numeric value "
+                                          f"{tok[:20]!r} in frame {a + i}") from None
+            raise FormatError(f"{where}: line {part[0][0]}: unreadable numbers") from None
     bad = ~np.isfinite(motion)
     if bad.any():
         i = int(np.nonzero(bad.any(axis=1))[0][0])
         raise FormatError(f"{where}: line {data[i][0]}: non-finite value (nan/inf) in frame {i}")
-    return BvhData(names, parents, np.asarray(offsets, dtype=np.float64), channels,
-                   channel_start, is_end, frame_time, motion, where)
+    return motion
 
 
 # ============================================================================ rotations
@@ -400,40 +471,58 @@ def matrix_to_euler(R: np.ndarray, order: str = "ZXY", degrees: bool = True) -> 
 
 # ============================================================================ FK
 def bvh_forward_kinematics(bvh: BvhData, motion: np.ndarray | None = None,
-                           ) -> tuple[np.ndarray, np.ndarray]:
+                           rotations: bool = True,
+                           ) -> tuple[np.ndarray, np.ndarray | None]:
     """World positions and rotations of every node of a parsed BVH, in file units.
+
+    Computed in blocks of frames, so the working memory beyond the result is bounded; frames
+    x nodes is checked against ``MAX_FRAME_JOINTS`` first.
 
     Parameters
     ----------
     bvh : BvhData
     motion : np.ndarray [shape=(T, C)], optional
         Channel values; ``bvh.motion`` by default (zeros give the rest pose).
+    rotations : bool
+        Also return the world rotations (``False`` saves 72 bytes per frame and node).
 
     Returns
     -------
     positions : np.ndarray [shape=(T, N, 3)]
-    rotations : np.ndarray [shape=(T, N, 3, 3)]
-        World rotation of each node (End Sites: their parent's).
+    rotations : np.ndarray [shape=(T, N, 3, 3)] or None
+        World rotation of each node (End Sites: their parent's); None unless asked.
+
+    Raises
+    ------
+    FormatError
+        If frames x nodes is over the ``MAX_FRAME_JOINTS`` limit.
     """
     motion = bvh.motion if motion is None else np.asarray(motion, dtype=np.float64)
     T, N = motion.shape[0], len(bvh.names)
+    check_cells(T, N, bvh.path)
     pos = np.empty((T, N, 3))
-    rot = np.empty((T, N, 3, 3))
-    for k in range(N):
-        t = np.broadcast_to(bvh.offsets[k], (T, 3)).copy()
-        R = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
-        for c, ch in enumerate(bvh.channels[k]):
-            kind, axis = _CHANNELS[ch]
-            v = motion[:, bvh.channel_start[k] + c]
-            if kind == "position":
-                t[:, axis] = v  # replaces the OFFSET component (module docstring)
+    rot_all = np.empty((T, N, 3, 3)) if rotations else None
+    block = 4096
+    for a in range(0, T, block):
+        mb = motion[a:a + block]
+        B = mb.shape[0]
+        ps = pos[a:a + B]
+        rot = rot_all[a:a + B] if rot_all is not None else np.empty((B, N, 3, 3))
+        for k in range(N):
+            t = np.broadcast_to(bvh.offsets[k], (B, 3)).copy()
+            R = np.broadcast_to(np.eye(3), (B, 3, 3)).copy()
+            for c, ch in enumerate(bvh.channels[k]):
+                kind, axis = _CHANNELS[ch]
+                v = mb[:, bvh.channel_start[k] + c]
+                if kind == "position":
+                    t[:, axis] = v  # replaces the OFFSET component (module docstring)
+                else:
+                    R = R @ _axis_matrix(axis, np.deg2rad(v))
+            p = bvh.parents[k]
+            if p < 0:
+                ps[:, k] = t
+                rot[:, k] = R
             else:
-                R = R @ _axis_matrix(axis, np.deg2rad(v))
-        p = bvh.parents[k]
-        if p < 0:
-            pos[:, k] = t
-            rot[:, k] = R
-        else:
-            pos[:, k] = pos[:, p] + np.einsum("tij,tj->ti", rot[:, p], t)
-            rot[:, k] = rot[:, p] @ R
-    return pos, rot
+                ps[:, k] = ps[:, p] + np.einsum("tij,tj->ti", rot[:, p], t)
+                rot[:, k] = rot[:, p] @ R
+    return pos, rot_all

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError
+from ..fileio import atomic_write
 from ..motion import Dance
 from ..skeleton import (JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, OFFSETS, PARENTS, axis_angle_to_matrix,
                         children, kabsch_rotations)
@@ -182,11 +183,20 @@ def write_bvh(dance: Dance, path: str | Path, order: str = "ZXY", units: str = "
     Returns
     -------
     Path
-        The file written (atomically: temp file + rename).
+        The file written (atomically: temp file + rename; nothing is left on a failure).
+
+    Raises
+    ------
+    FormatError
+        Not SMPL-24, a bad ``order`` or ``units``, or ``path`` is a folder.
+    OSError
+        The file system refused (full disk, permissions); the message names the file.
     """
     path = Path(path)
     if not isinstance(dance, Dance):
         raise TypeError(f"write_bvh needs a Dance, got {type(dance).__name__}")
+    if path.is_dir():
+        raise FormatError(f"{path}: is a folder; name a file such as {path / 'dance.bvh'}")
     if dance.num_joints != NUM_JOINTS:
         skel = dance.meta.get("skeleton", f"{dance.num_joints} joints")
         raise FormatError(f"{path}: write_bvh needs SMPL-24 joints; this dance has "
@@ -240,8 +250,9 @@ def write_bvh(dance: Dance, path: str | Path, order: str = "ZXY", units: str = "
     out += ["MOTION", f"Frames: {dance.n_frames}", f"Frame Time: {1.0 / dance.fps:.8f}"]
     cols = np.concatenate([P[:, 0] * k_units, euler[:, dfs].reshape(len(P), -1)], axis=1)
     body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in cols)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("\n".join(out) + "\n" + body + "\n")
-    tmp.replace(path)
+    try:
+        with atomic_write(path, "w") as fh:
+            fh.write("\n".join(out) + "\n" + body + "\n")
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
     return path
