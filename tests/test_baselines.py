@@ -286,8 +286,24 @@ def test_ar_training_bad_input(tmp_path):
         train_ar_on_sequences(_sequences(), tmp_path / "y", cfg, progress=False)
     with pytest.raises(ValueError, match="divisible"):
         bl.ARConfig(n_embd=30, n_head=4)
-    with pytest.raises(ValueError, match="preset"):
+    with pytest.raises(ValueError, match="unknown AR preset 'huge'"):
         bl.ARConfig.preset("huge")
+    with pytest.raises(ValueError, match="no field"):
+        bl.ARConfig.preset("tiny", layers=3)
+
+
+def test_ar_presets_and_the_old_import_path():
+    tiny = bl.ARConfig.preset("tiny", k_top=8, k_bottom=12, genres=("a",))
+    assert (tiny.n_layer, tiny.n_embd, tiny.context, tiny.steps) == (2, 64, 64, 600)
+    assert (tiny.k_top, tiny.k_bottom, tiny.genres) == (8, 12, ("a",))
+    assert bl.ARConfig.preset("paper") == bl.PRESETS["paper"]
+    assert bl.PRESETS["paper"].n_embd == 512
+    # Training moved to rdkit_dance.train.ar; the old names still resolve to it.
+    from rdkit_dance.baselines import train_ar
+    from rdkit_dance.train import ar
+    assert train_ar is ar.train_ar and bl.ARSequence is ar.ARSequence
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        bl.nothing  # noqa: B018
 
 
 def test_load_ar_bad_file(tmp_path):

@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from rdkit_dance.checkpoint import CheckpointError
-from rdkit_dance.interpolator import (InterpolatorConfig, InterpolatorError, PoseInterpolator,
-                                      decode_spans, end_weight, interpolate_dance,
-                                      joint_attention_mask, load_interpolators, plan_top_keys,
-                                      span_loss)
+from rdkit_dance.interpolator import (PRESETS, TOP_PRESETS, InterpolatorConfig, InterpolatorError,
+                                      PoseInterpolator, decode_spans, end_weight,
+                                      interpolate_dance, joint_attention_mask,
+                                      load_interpolators, plan_top_keys, span_loss)
 from rdkit_dance.train.interpolator import (CodedClip, position_groups, spans_from_codes,
                                             train_on_codes)
 
@@ -344,6 +344,35 @@ def test_presets():
     assert paper.n_embd % paper.n_head == 0 and paper.lr == 3e-5
     tiny = InterpolatorConfig.preset("tiny", level="top", codebook_size=32, alpha=0.0)
     assert tiny.alpha == 0.0 and tiny.level == "top"
+    # One table per level: the top model trains half the bottom model's tiny steps (the
+    # bundled models were made so); otherwise the levels share their shapes.
+    assert InterpolatorConfig.preset("tiny").steps == 800
+    assert InterpolatorConfig.preset("tiny", level="top").steps == 400
+    assert InterpolatorConfig.preset("paper", level="top").steps == paper.steps == 100_000
+    for name in ("tiny", "paper"):
+        assert InterpolatorConfig.preset(name) == PRESETS[name]
+        assert InterpolatorConfig.preset(name, level="top") == TOP_PRESETS[name]
+        assert dataclasses.replace(TOP_PRESETS[name], level="bottom",
+                                   steps=PRESETS[name].steps) == PRESETS[name]
+    with pytest.raises(ValueError, match="unknown interpolator preset 'huge'"):
+        InterpolatorConfig.preset("huge")
+    with pytest.raises(ValueError, match="no field"):
+        InterpolatorConfig.preset("tiny", n_layers=3)
+    with pytest.raises(ValueError, match="divisible"):
+        InterpolatorConfig.preset("tiny", n_head=5)
+
+
+def test_training_recipes_import_without_torch():
+    """The recipes (and the old module name) import light: torch only when training runs."""
+    import subprocess
+    import sys
+    code = ("import sys; import rdkit_dance.train.interpolator, rdkit_dance.train.style, "
+            "rdkit_dance.train.ar; "
+            "sys.exit(1 if 'torch' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    import rdkit_dance.interpolator_train as old
+    from rdkit_dance.train import interpolator as new
+    assert all(getattr(old, n) is getattr(new, n) for n in old.__all__)
 
 
 # -- training, files ------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ from rdkit_dance.checkpoint import CheckpointError
 from rdkit_dance.datasets import Clip, write_corpus
 from rdkit_dance.motion import Dance
 from rdkit_dance.skeleton import REST_POSITIONS
-from rdkit_dance.style import StyleConfig, StyleEncoder, StyleError, style_features
+from rdkit_dance.style import PRESETS, StyleConfig, StyleEncoder, StyleError, style_features
 from rdkit_dance.train.style import train_style
 
 torch.set_num_threads(1)
@@ -127,8 +127,12 @@ def test_bad_training_input(tmp_path, corpus):
         train_style(root, tmp_path / "o", steps=1, progress=False)
     with pytest.raises(StyleError, match="frames the style window"):
         train_style(corpus, tmp_path / "o2", steps=1, progress=False, window=1000)
-    with pytest.raises(ValueError, match="preset"):
+    with pytest.raises(ValueError, match="unknown style preset 'huge'"):
         StyleConfig.preset("huge")
+    with pytest.raises(ValueError, match="no field"):
+        StyleConfig.preset("tiny", channel=(8,))
+    assert StyleConfig.preset("tiny") == PRESETS["tiny"] == StyleConfig()
+    assert StyleConfig.preset("tiny", dim=16).dim == 16 and PRESETS["tiny"].dim == 64
     with pytest.raises(ValueError, match="odd"):
         StyleConfig(kernel=4)
     assert StyleConfig.preset("paper").dim == 512

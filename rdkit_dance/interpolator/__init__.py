@@ -27,7 +27,7 @@ is; the loss is the paper's end-weighted cross entropy (eq. 6)
 
 The rooms, in the order the data flows::
 
-    config.py   InterpolatorConfig and its presets (PRESETS, TOP_PRESETS); torch-free
+    config.py   InterpolatorConfig and its presets (PRESETS, TOP_PRESETS)
     loss.py     end_weight, span_loss (eq. 6), joint_attention_mask (fig. 5)
     network.py  PoseInterpolator (forward, key/value cache, generate, save/load), KVCache
     decode.py   decode_spans, plan_top_keys, interpolate_dance, load_interpolators

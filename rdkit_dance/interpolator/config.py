@@ -3,8 +3,8 @@
 :class:`InterpolatorConfig` is the frozen dataclass stored inside every interpolator
 checkpoint; :data:`PRESETS` (the bottom model, the default level) and :data:`TOP_PRESETS` (the
 top model) are the tables :meth:`InterpolatorConfig.preset` reads (the project's one preset
-idiom, :mod:`rdkit_dance.presets`). Torch-free: the command line can read the presets without
-loading a model. The network is in :mod:`.network`, its loss in :mod:`.loss`.
+idiom, :mod:`rdkit_dance.presets`). The network is in :mod:`.network`, its loss in
+:mod:`.loss`.
 """
 from __future__ import annotations
 
