@@ -435,6 +435,42 @@ def test_constant_ground_truth_features_warn():
     assert value > 1e15  # as in Bailando: (x - 0.5) / 1e-10 dominates
 
 
+def test_constant_features_and_drop_constant():
+    import warnings
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(10, 5))
+    gt[:, [1, 3]] = 0.5                       # the same in every ground-truth dance
+    pred = rng.normal(size=(8, 5))
+    np.testing.assert_array_equal(M.constant_features(gt), [False, True, False, True, False])
+    keep = [0, 2, 4]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", M.MetricsWarning)   # nothing to warn about: left out
+        p_n, g_n = M.normalize(pred, gt, drop_constant=True)
+        value = M.fid(pred, gt, drop_constant=True)
+        dist = M.diversity(pred, gt, drop_constant=True)
+    assert p_n.shape == (8, 3) and g_n.shape == (10, 3)
+    np.testing.assert_allclose(g_n.mean(axis=0), 0.0, atol=1e-12)
+    # The same numbers as on the varying columns alone, bit for bit.
+    assert value == M.fid(pred[:, keep], gt[:, keep])
+    assert dist == M.diversity(pred[:, keep], gt[:, keep])
+    with pytest.warns(M.MetricsWarning):
+        assert M.fid(pred, gt) > 1e15 > value      # what leaving them out avoids
+    # Nothing constant: drop_constant changes nothing, to the last bit.
+    other = rng.normal(size=(10, 5))
+    assert M.fid(pred, other, drop_constant=True) == M.fid(pred, other)
+    assert M.diversity(pred, other, drop_constant=True) == M.diversity(pred, other)
+
+
+def test_drop_constant_bad_input():
+    gt = np.ones((4, 3))
+    with pytest.raises(M.MetricsError, match="all 3 features are constant"):
+        M.fid(np.zeros((4, 3)), gt, drop_constant=True)
+    with pytest.raises(M.MetricsError, match="drop_constant=True needs ref_feats"):
+        M.diversity(np.zeros((4, 3)), drop_constant=True)
+    with pytest.raises(M.MetricsError, match="ref_feats: expected \\(N, D\\)"):
+        M.constant_features(np.ones(3))
+
+
 def test_diversity_known_answers():
     assert M.diversity(np.ones((5, 3))) == 0.0
     assert M.diversity([[0.0, 0.0], [3.0, 4.0]]) == 5.0
@@ -615,6 +651,34 @@ def test_evaluate_values_and_keys():
     json.dumps(r)  # plain numbers only
 
 
+def test_evaluate_drop_constant():
+    import warnings
+    gt = _dances(4, 0)
+    pred = _dances(4, 50, speed=2.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", M.MetricsWarning)
+        kept = M.evaluate(pred, gt, n_trials=5)
+    const = kept["constant_features"]
+    assert kept["drop_constant"] is False and const["kinetic"] == []
+    assert const["geometric"]                 # a few relations never fire in these dancers
+    assert caught                             # ...and fire in a faster one: warned
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", M.MetricsWarning)
+        dropped = M.evaluate(pred, gt, n_trials=5, drop_constant=True)
+    assert dropped["drop_constant"] is True and dropped["constant_features"] == const
+    gg = np.stack([M.geometric_features(d) for d in gt])
+    gp = np.stack([M.geometric_features(d) for d in pred])
+    varying = ~M.constant_features(gg)
+    assert dropped["FID_g"] == M.fid(gp[:, varying], gg[:, varying])
+    assert dropped["Dist_g"] == M.diversity(gp[:, varying], gg[:, varying])
+    assert dropped["FID_g"] < 1e6 < kept["FID_g"]
+    # Nothing constant in the kinetic features: identical figures; BAS and PFC untouched.
+    for c in ("FID_k", "Dist_k", "BAS", "BAS_chance", "PFC"):
+        assert dropped[c] == kept[c], c
+    assert "left out of FID/Dist" in M.format_table(dropped)
+    assert "left out" not in M.format_table(kept)
+
+
 @_SMALL_SETS
 def test_evaluate_beats_and_inputs():
     gt = _dances(3, 0, beats=False)
@@ -682,6 +746,16 @@ def test_cli_warns_in_one_line(tmp_path, monkeypatch, capsys):
     assert "constant over the ground truth" in err[0]
 
 
+def test_cli_drop_constant(tmp_path, monkeypatch, capsys):
+    pred = _write(tmp_path / "pred", _dances(3, 50, speed=2.0))
+    gt = _write(tmp_path / "gt", _dances(4, 0))
+    assert _cli(monkeypatch, ["evaluate", "--pred", str(pred), "--gt", str(gt), "--trials",
+                              "3", "--drop-constant"]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err
+    assert "left out of FID/Dist, constant over the ground truth: geometric [" in captured.out
+
+
 def test_cli_bad_input(tmp_path, monkeypatch, capsys):
     gt = _write(tmp_path / "gt", _dances(2, 0))
     one = _write(tmp_path / "one", _dances(1, 9))
@@ -705,8 +779,9 @@ def test_cli_bad_input(tmp_path, monkeypatch, capsys):
 def test_cli_music_beats_from_audio(tmp_path, monkeypatch, capsys):
     """--music goes through rdkit_dance.audio.load_music (stubbed here: the test is about the
     pairing of audio files with dances and the beat_times -> 60 fps frames conversion)."""
-    import sys
     import types
+
+    from rdkit_dance import audio
     pred = _write(tmp_path / "pred", _dances(2, 30, beats=False))
     gt = _write(tmp_path / "gt", _dances(2, 0))
     music = tmp_path / "music"
@@ -719,8 +794,7 @@ def test_cli_music_beats_from_audio(tmp_path, monkeypatch, capsys):
         seen.append(Path(path).name)
         return types.SimpleNamespace(beat_times=np.arange(0.25, 2.5, 0.5))
 
-    monkeypatch.setitem(sys.modules, "rdkit_dance.audio",
-                        types.SimpleNamespace(load_music=load_music))
+    monkeypatch.setattr(audio, "load_music", load_music)
     assert _cli(monkeypatch, ["evaluate", "--pred", str(pred), "--gt", str(gt), "--music",
                               str(music), "--json", "--trials", "5"]) == 0
     r = json.loads(capsys.readouterr().out)
@@ -728,7 +802,7 @@ def test_cli_music_beats_from_audio(tmp_path, monkeypatch, capsys):
     want = np.mean([M.beat_align_score(d, np.arange(15, 150, 30))
                     for d in _dances(2, 30, beats=False)])
     _close(r["BAS"], want, rtol=1e-5)
-    monkeypatch.setitem(sys.modules, "rdkit_dance.audio", None)  # module missing
+    monkeypatch.delattr(audio, "load_music")                     # not available
     assert _cli(monkeypatch, ["evaluate", "--pred", str(pred), "--gt", str(gt), "--music",
                               str(music)]) == 2
     assert "load_music is not available" in capsys.readouterr().err

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
 import pytest
 
 pytest.importorskip("torch")
@@ -148,6 +147,22 @@ def test_load_results_bad_files(tmp_path):
         tables.load_results(tmp_path / "other.json")
 
 
-def test_varying_features_left_out():
-    feats = np.array([[1.0, 0.0, 2.0], [3.0, 0.0, 2.5]])
-    np.testing.assert_array_equal(tables._varying_features(feats), [True, False, True])
+def test_constant_features_left_out(quick):
+    _, result, _ = quick
+    left = result["features_left_out"]
+    # A few geometric relations never fire in the synthetic test dances (std 0 there).
+    assert left["kinetic"] == [] and left["geometric"]
+    for key, row in result["rows"].items():
+        # Left out (metrics' drop_constant), so no "constant over the ground truth" warning.
+        assert not any("constant over the ground truth" in w for w in row["warnings"]), key
+        for s in row["per_seed"]:
+            assert s["FID_k_all"] == s["FID_k"] and s["Dist_k_all"] == s["Dist_k"]
+            assert math.isfinite(s["FID_g_all"])
+
+
+def test_every_row_has_a_recipe():
+    assert list(tables.ROW_RECIPES) == list(ROWS)
+    for key, recipe in tables.ROW_RECIPES.items():
+        assert (recipe.models == "none") == (recipe.training == ()), key
+        assert all(p in ("tokenizer", "style", "interpolators") or p.startswith("own ")
+                   for p in recipe.training), key

@@ -106,7 +106,10 @@ def normalize(feats: np.ndarray, ref_feats: np.ndarray,
             raise MetricsError(f"all {ref.shape[1]} features are constant over the ground "
                                "truth: nothing is left to compare (use more, or more varied, "
                                "ground-truth dances)")
-        ref, feats = ref[:, keep], feats[:, keep]
+        if not keep.all():
+            # Only when something is left out: a column selection is laid out column-major,
+            # and its sums round differently in the last bit from the full array's.
+            ref, feats = ref[:, keep], feats[:, keep]
     mean, std = ref.mean(axis=0), ref.std(axis=0)
     # Features constant over the ground truth get divided by 1e-10 (as in Bailando): harmless
     # where the generated dances have the same value, dominant wherever they differ.
