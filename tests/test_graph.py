@@ -1,6 +1,7 @@
-"""Tests for the key-motion transition graph (rdkit_dance.graph, SPEC section 4) and its walk
-editor (rdkit_dance.graph_view). All data is made here: key-motion sequences turned into
-codes and beats, and small hand-made graphs with sinks, isolated nodes and one-node genres."""
+"""Tests for the key-motion transition graph (rdkit_dance.graph, paper 2.2), through its public
+accessors only. All data is made here: key-motion sequences turned into codes and beats, and
+small hand-made graphs with sinks, isolated nodes and one-node genres. The pictures and the
+walk editor are tested in test_graph_view.py."""
 from __future__ import annotations
 
 import json
@@ -10,8 +11,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from rdkit_dance.graph import (ClipCodes, GraphError, TransitionGraph, build_graph,
-                               codebook_vectors, key_motions_at, recovery_from_arrays, walk)
+from rdkit_dance.graph import (ClipCodes, Edge, GraphError, TransitionGraph, as_key_motion,
+                               build_graph, codebook_vectors, key_motions_at, majority,
+                               recovery_from_arrays, walk)
 
 
 def clip(name, genre, seq, rate=16):
@@ -48,9 +50,9 @@ def check_walk_valid(g, w, n, genre=None, no_repeat=True):
     for t in range(1, n):
         a, b, s = w.nodes[t - 1], w.nodes[t], w.log[t]
         if s.how in ("sampled", "planned"):
-            assert g.g.has_edge(a, b)
+            assert g.has_edge(a, b)
             if genre:
-                assert g.g.edges[a, b]["genres"].get(genre, 0) > 0
+                assert g.edge(a, b).genres.get(genre, 0) > 0
             if no_repeat:
                 assert a != b
         else:
@@ -82,21 +84,90 @@ def test_key_motions_bad_input(kw, msg):
 # -- building ----------------------------------------------------------------------------------
 def test_build_counts_probs_genres_sources(small):
     g = small
-    assert g.g.nodes[A]["count"] == 5 and g.g.nodes[A]["genres"] == {"pop": 5}
-    assert g.g.nodes[B]["genres"] == {"pop": 3, "waltz": 2}
-    assert ("p1", 0, 0) in g.g.nodes[A]["sources"]
-    e = g.g.edges[A, B]
-    assert e["count"] == 3 and e["weight"] == 3.0 and e["genres"] == {"pop": 3}
-    assert ("p2", 0) in e["sources"]
+    assert g.count(A) == 5 and g.genre_counts(A) == {"pop": 5}
+    assert g.genre_counts(B) == {"pop": 3, "waltz": 2}
+    assert g.count(B, "waltz") == 2 and g.count(B, "solo") == 0
+    assert ("p1", 0, 0) in g.sources(A) and len(g.sources(A)) == 5
+    e = g.edge(A, B)
+    assert e.count == 3 and e.weight == 3.0 and e.genres == {"pop": 3}
+    assert ("p2", 0) in e.sources
     # A -> B three times, A -> C once: probabilities are count / out-weight.
-    assert g.g.edges[A, C]["prob"] == pytest.approx(0.25) and e["prob"] == pytest.approx(0.75)
+    assert g.edge(A, C).prob == pytest.approx(0.25) and e.prob == pytest.approx(0.75)
     for n in g.nodes:
-        ps = [d["prob"] for d in g.g.succ[n].values()]
+        ps = [e.prob for e in g.out_edges(n)]
         assert not ps or sum(ps) == pytest.approx(1.0)
     assert g.start_counts() == Counter({A: 2, B: 1, X: 1, E: 1})
     assert g.start_counts("waltz") == Counter({B: 1, X: 1})
     assert g.genres == ["pop", "solo", "waltz"]
     assert g.meta["clips"]["w1"] == "waltz"
+
+
+def test_accessors_hand_out_copies_and_check_their_input(small):
+    small.genre_counts(A)["pop"] = 99            # changing what an accessor returned ...
+    small.sources(A).clear()
+    small.edge(A, B).genres["pop"] = 0
+    assert small.count(A) == 5 and small.genre_counts(A) == {"pop": 5}   # ... changes nothing
+    assert len(small.sources(A)) == 5 and small.edge(A, B).genres == {"pop": 3}
+    with pytest.raises(GraphError, match="not a key motion"):
+        small.count((42, 42))
+    with pytest.raises(GraphError, match="expected a key motion"):
+        small.sources("A")
+    with pytest.raises(GraphError, match="no edge"):
+        small.edge(A, D)
+    assert not small.has_edge(A, D) and not small.has_edge((42, 42), A)
+    assert not small.has_edge("x", A)
+    with pytest.raises(GraphError, match="unknown genre 'tango'"):
+        small.edges("tango")
+    assert as_key_motion(np.array([3.0, 4.0])) == (3, 4)
+    with pytest.raises(GraphError, match="pin: expected a key motion"):
+        as_key_motion((1.5, 2), "pin")
+
+
+def test_edges_out_edges_and_genre_weights(small):
+    es = small.edges()
+    assert [(e.source, e.target) for e in es] == sorted((e.source, e.target) for e in es)
+    assert len(es) == small.summary()["edges"]
+    # w1 = B D B D C is the only waltz dance with a transition.
+    assert [(e.source, e.target) for e in small.edges("waltz")] == [(B, D), (D, B), (D, C)]
+    assert [e.target for e in small.out_edges(A)] == [B, C]
+    assert [e.target for e in small.out_edges(B)] == [A, C, D]
+    assert [e.target for e in small.out_edges(B, "waltz")] == [D]
+    assert small.out_edges(S) == [] and small.out_edges(E) == [small.edge(E, E)]
+    e = small.edge(B, D)
+    assert (e.count, e.genres) == (2, {"waltz": 2})
+    assert (e.weight_in(None), e.weight_in("waltz"), e.weight_in("pop")) == (2.0, 2.0, 0.0)
+    # The genre share of an edge is what a genre walk uses: B -> A once, B -> C twice in pop.
+    succ, p = small.next_distribution(B, genre="pop")
+    assert succ == [A, C] and p == pytest.approx([1 / 3, 2 / 3])
+    g = small.copy()
+    g.reweight_edge(B, D, 5.0)                        # a reweighting carries over to the genre
+    assert g.edge(B, D).weight_in("waltz") == 5.0 and g.edge(B, D).count == 2
+
+
+def test_one_majority_rule(small):
+    assert majority({"pop": 2, "waltz": 3}) == "waltz"
+    assert majority({"waltz": 2, "pop": 2}) == "pop"          # ties: the first by name
+    assert majority({}) is None
+    assert (small.genre_of(A), small.genre_of(B), small.genre_of(D)) == ("pop", "pop", "waltz")
+    # A walk's genre: beats per genre summed over its key motions, a repeat counted again.
+    assert small.majority_genre([D, B]) == "waltz"             # waltz 2 + 2, pop 3
+    assert small.majority_genre([B, B, D]) == "pop"            # pop 6, waltz 6: a tie
+    assert small.majority_genre([]) is None
+    with pytest.raises(GraphError, match="not a key motion"):
+        small.majority_genre([A, (42, 42)])
+
+
+def test_prune_returns_the_edge_and_restore_puts_it_back(small):
+    g = small.copy()
+    before, version = g.to_dict(), g.version
+    removed = g.prune_edge(A, C)
+    assert isinstance(removed, Edge) and (removed.source, removed.target, removed.count) == \
+        (A, C, 1)
+    assert g.version > version and g.edge(A, B).prob == 1.0
+    g.restore_edge(removed)
+    assert g.to_dict() == before
+    with pytest.raises(GraphError, match="already in the graph"):
+        g.restore_edge(removed)
 
 
 def test_build_from_random_codes_probabilities_sum_to_one():
@@ -105,7 +176,7 @@ def test_build_from_random_codes_probabilities_sum_to_one():
                        np.sort(rng.choice(640, 25, replace=False))) for i in range(8)]
     g = build_graph(clips)
     assert g.summary()["beats"] == 8 * 25
-    assert sum(d["count"] for _, _, d in g.g.edges(data=True)) == 8 * 24
+    assert sum(e.count for e in g.edges()) == 8 * 24
     for n in g.nodes:
         for genre in (None, "a", "b"):
             succ, p = g.next_distribution(n, genre=genre, no_repeat=False)
@@ -140,7 +211,7 @@ def test_walk_never_stalls(small, genre, dead_end):
                  code_vectors=vec if seed % 2 else None)
         check_walk_valid(small, w, 60, genre=genre)
         if genre:
-            assert all(small.g.nodes[n]["genres"].get(genre, 0) > 0 for n in w.nodes)
+            assert all(small.count(n, genre) > 0 for n in w.nodes)
 
 
 def test_one_node_genre_stays(small):
@@ -276,21 +347,21 @@ def test_empty_graph_errors():
 def test_prune_reweight_remove_keep_probabilities(small):
     g = small.copy()
     g.prune_edge(A, C)
-    assert not g.g.has_edge(A, C) and g.g.edges[A, B]["prob"] == 1.0
+    assert not g.has_edge(A, C) and g.edge(A, B).prob == 1.0
     g.reweight_edge(C, A, 9.0)         # C -> A (count 2, now weight 9), C -> S (weight 1)
-    assert g.g.edges[C, A]["prob"] == pytest.approx(0.9)
-    assert g.g.edges[C, A]["count"] == 2
+    assert g.edge(C, A).prob == pytest.approx(0.9)
+    assert g.edge(C, A).count == 2
     for s in range(10):
         w = walk(g, 30, seed=s, genre="pop")
         assert all((a, b) != (A, C) for a, b in zip(w.nodes, w.nodes[1:]))
     g.remove_node(A)
     assert A not in g and A not in g.start_counts()
     for n in g.nodes:
-        ps = [d["prob"] for d in g.g.succ[n].values()]
+        ps = [e.prob for e in g.out_edges(n)]
         assert not ps or sum(ps) == pytest.approx(1.0)
     check_walk_valid(g, walk(g, 40, seed=1, genre="pop"), 40, genre="pop")
     # The original is untouched (copy is deep).
-    assert small.g.has_edge(A, C) and A in small
+    assert small.has_edge(A, C) and A in small
     with pytest.raises(GraphError, match="no edge"):
         g.prune_edge(B, E)
     with pytest.raises(GraphError, match="positive"):
@@ -330,12 +401,15 @@ def test_save_load_round_trip(small, tmp_path):
     json.loads(p.read_text())                          # plain JSON a person can open
     h = TransitionGraph.load(p)
     assert h.to_dict() == g.to_dict()
-    assert h.g.edges[A, B]["weight"] == 0.1234567890123
-    assert nx.utils.graphs_equal(h.g, g.g)
+    assert h.edge(A, B).weight == 0.1234567890123
+    assert h.edges() == g.edges() and h.nodes == g.nodes
+    assert [h.sources(n) for n in h.nodes] == [g.sources(n) for n in g.nodes]
     assert h.starts == g.starts
     gm = g.save(tmp_path / "graph.graphml")
     r = nx.read_graphml(gm)
     assert r.number_of_nodes() == len(g) and r.has_edge("0,0", "1,0")
+    assert r.nodes["3,0"]["genre"] == "waltz" and json.loads(r.nodes["1,0"]["genres"]) == \
+        {"pop": 3, "waltz": 2}
 
 
 def test_load_errors(tmp_path):
@@ -444,121 +518,20 @@ def test_recovery_bad_input():
         recovery_from_arrays(build_graph([]), poses, gen)
 
 
-# -- pictures and the walk editor (rdkit_dance.graph_view) ---------------------------------------
-def _stick(node):
-    """A fake thumbnail: the rest pose with the arms raised by the top code."""
-    from rdkit_dance.skeleton import REST_POSITIONS
-    j = REST_POSITIONS.copy()
-    j[18:24, 1] += 0.05 * node[0]
-    return j
-
-
-def test_draw_graph_and_strip(small):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection, PathCollection
-    from rdkit_dance.graph_view import draw_graph, draw_walk_strip, pose_segments
-    assert pose_segments(_stick(A)).shape == (23, 2, 2)
-    assert pose_segments(np.stack([_stick(A)] * 5)).shape == (23, 2, 2)
-    for layout in ("spring", "genre", "circular"):
-        ax = draw_graph(small, thumbnails=_stick, layout=layout, highlight=[A, B, C])
-        # one scatter of 7 nodes (size = count), one edge collection, 7 stick figures
-        scat = [c for c in ax.collections if isinstance(c, PathCollection)]
-        lines = [c for c in ax.collections if isinstance(c, LineCollection)]
-        assert len(scat) == 1 and scat[0].get_offsets().shape == (7, 2)
-        assert len(lines) == 1 + 7
-        plt.close(ax.figure)
-    ax = draw_graph(small, genre="pop", max_nodes=2)
-    assert ax.get_title() == "2 of 4 key motions (pop)"
-    plt.close(ax.figure)
-    ax = draw_walk_strip([_stick(n) for n in (A, B, C)], labels=["0", "1", "2"])
-    assert len(ax.collections) == 3
-    plt.close(ax.figure)
-    with pytest.raises(GraphError, match="empty"):
-        draw_graph(build_graph([]))
-    with pytest.raises(GraphError, match="layout"):
-        draw_graph(small, layout="spiral")
-
-
-def test_editor_step_undo_prune_reweight(small):
-    from rdkit_dance.graph_view import WalkEditor
-    g = small.copy()
-    ed = WalkEditor(g, thumbnails=_stick, genre="pop")
-    assert ed.candidates() == [(A, 1.0)]                       # pop dances start at A
-    ed.choose(A)
-    assert ed.candidates() == [(B, 0.75), (C, 0.25)]
-    ed.choose(C)
-    assert ed.current_edge == (A, C)
-    ed.reweight_current_edge(3.0)                              # A->B 3, A->C 3
-    assert g.g.edges[A, C]["prob"] == pytest.approx(0.5)
-    ed.undo()                                                  # the reweight
-    assert g.g.edges[A, C]["prob"] == pytest.approx(0.25)
-    ed.prune_current_edge()                                    # A -> C gone, back at A
-    assert ed.nodes == [A] and not g.g.has_edge(A, C)
-    assert ed.candidates() == [(B, 1.0)]
-    ed.undo()                                                  # the prune
-    assert g.g.has_edge(A, C) and ed.nodes == [A, C]
-    assert g.g.edges[A, B]["prob"] == pytest.approx(0.75)
-    ed.undo(); ed.undo()
-    assert ed.nodes == [] and not ed.undo()
-    ed.choose(D)                                               # not a candidate: a jump
-    assert ed.how == ["jump"]
-    with pytest.raises(GraphError, match="no current edge"):
-        ed.prune_current_edge()
-    with pytest.raises(GraphError, match="not a key motion"):
-        ed.choose((42, 42))
-
-
-def test_editor_rewalk_keeps_choices_and_is_seeded(small):
-    from rdkit_dance.graph_view import WalkEditor
-    ed = WalkEditor(small.copy(), genre="pop", n_beats=10)
-    ed.choose(A); ed.choose(B)
-    first = ed.rewalk(seed=4)
-    assert len(first) == 10 and first[:2] == [A, B]            # hand-picked beats pinned
-    assert ed.rewalk(seed=4) == first
-    ed.undo()
-    assert ed.nodes == first
-    ed.undo()
-    assert ed.nodes == [A, B]
-    assert ed.rewalk(seed=4, keep_choices=False) == walk(small, 10, seed=4, genre="pop",
-                                                         dead_end="restart").nodes
-
-
-def test_editor_widget_buttons(small):
-    pytest.importorskip("ipywidgets")
-    from rdkit_dance.graph_view import WalkEditor
-    ed = WalkEditor(small.copy(), thumbnails=_stick, genre="pop")
-    w = ed.widget
-    cands = ed._w_cands.children
-    assert len(cands) == 1                                     # start: A only
-    cands[0].children[1].click()                               # the button under the picture
-    assert ed.nodes == [A]
-    labels = [box.children[1].description for box in ed._w_cands.children]
-    assert labels == ["T1·B0  p=0.75", "T2·B0  p=0.25"]
-    ed._w_cands.children[1].children[1].click()                # choose C
-    assert ed.nodes == [A, C] and len(ed._w_strip.value) > 0
-    prune = w.children[3].children[1]
-    prune.click()
-    assert ed.nodes == [A] and "pruned" in ed.message
-    prune.click()                                              # no current edge: a message,
-    assert ed.message.startswith("⚠")                           # not an exception
-    w.children[4].children[2].click()                          # re-walk
-    assert len(ed.nodes) == ed.n_beats
-
-
 # -- from a corpus folder, and the command line --------------------------------------------------
 def _write_corpus(root, seqs):
     """A corpus folder of dances whose files carry codes and beats making key motions
-    ``seqs[name]`` (and random joints: the graph never looks at them)."""
+    ``seqs[name]`` (and jittered rest poses: the graph never looks at them)."""
     from rdkit_dance import Clip, Dance
     from rdkit_dance.datasets import write_corpus
+    from rdkit_dance.skeleton import REST_POSITIONS
     rng = np.random.default_rng(0)
     clips = []
     for name, (genre, seq) in seqs.items():
         c = clip(name, genre, seq)
         T = 16 * len(seq)
-        d = Dance(joints=rng.normal(size=(T, 24, 3)).astype(np.float32),
+        joints = REST_POSITIONS + 0.01 * rng.normal(size=(T, 24, 3))   # a person-sized figure
+        d = Dance(joints=joints.astype(np.float32),
                   beat_frames=c.beat_frames, top_codes=c.top_codes,
                   bottom_codes=c.bottom_codes, genre=genre, name=name)
         path = d.save(root / f"{name}.npz")
@@ -718,25 +691,6 @@ def test_walk_on_isolated_nodes_only():
         assert all(a != b for a, b in zip(w.nodes, w.nodes[1:]))   # never repeats
     w = walk(build_graph([clip("a", "pop", [A])]), 4)
     assert w.nodes == [A] * 4 and w.counts()["stay"] == 3
-
-
-def test_editor_strip_uses_decode(small):
-    from rdkit_dance.graph_view import WalkEditor
-    seen = []
-
-    def decode(nodes):                   # e.g. a tokenizer decoding the walk in context
-        seen.append(list(nodes))
-        return [_stick(n) for n in nodes]
-
-    ed = WalkEditor(small.copy(), thumbnails=_stick, decode=decode, genre="pop")
-    assert ed.strip_poses() == []
-    ed.choose(A); ed.choose(B)
-    poses = ed.strip_poses()
-    assert len(poses) == 2 and seen[-1] == [A, B]
-    with pytest.raises(GraphError, match="empty"):
-        WalkEditor(build_graph([]))
-    with pytest.raises(GraphError, match="unknown genre"):
-        WalkEditor(small, genre="tango")
 
 
 def test_start_and_restart_plan_for_pins():

@@ -447,7 +447,7 @@ class WalkEditor:
             W.HBox([b["undo"], b["prune edge"], self.weight, b["reweight edge"]]),
             W.HBox([self.seed_slider, self.beats_box, b["re-walk"], b["reset"]]),
             W.HTML("<b>walk</b>"), self.walk_label,
-            W.Box([self.strip_image], layout=W.Layout(overflow_x="auto", width="100%",
+            W.Box([self.strip_image], layout=W.Layout(overflow="auto hidden", width="100%",
                                                       flex="0 0 auto")),
             W.HBox([b["make dance"], W.HTML("the walk's key motions on the beats of the "
                                             "track, then the 3-D player below")]),
