@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import os
 import socket
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,10 +14,11 @@ torch = pytest.importorskip("torch")
 
 from rdkit_dance import cli  # noqa: E402
 from rdkit_dance.checkpoint import CheckpointError  # noqa: E402
+from rdkit_dance.errors import CorpusError  # noqa: E402
 from rdkit_dance.datasets import Clip, load_corpus, write_corpus  # noqa: E402
 from rdkit_dance.motion import Dance  # noqa: E402
-from rdkit_dance.train import (MotionWindows, Stage, fit, tokenizer_stages,  # noqa: E402
-                               train_tokenizer)
+from rdkit_dance.train import (MotionWindows, Stage, evaluate_tokenizer, fit,  # noqa: E402
+                               tokenizer_stages, train_tokenizer)
 from rdkit_dance.vqvae import Tokenizer, TokenizerConfig  # noqa: E402
 
 torch.set_num_threads(1)
@@ -109,8 +112,32 @@ def test_batches_are_a_function_of_the_step(corpus_dir):
     b = data.batcher(0)
     assert torch.equal(b(5)["rel"], b(5)["rel"]) and not torch.equal(b(5)["rel"], b(6)["rel"])
     assert b(5)["rel"].shape == (4, 32, 72) and b(5)["vel"].shape == (4, 32, 3)
-    with pytest.raises(ValueError, match="no training clip has 1000 frames"):
+    with pytest.raises(CorpusError, match="no training clip has 1000 frames"):
         MotionWindows(clips, 1000, 4, seed=1, fps=60)
+
+
+def test_bad_training_requests(corpus_dir, tmp_path, make_motion):
+    with pytest.raises(ValueError, match="unknown tokenizer preset 'huge'"):
+        train_tokenizer(corpus_dir, tmp_path / "a", preset="huge")
+    with pytest.raises(ValueError, match="no field.*chanels"):
+        train_tokenizer(corpus_dir, tmp_path / "b", chanels=8)
+    with pytest.raises(ValueError, match="steps must be at least 2"):
+        train_tokenizer(corpus_dir, tmp_path / "c", steps=1, **SMALL)
+    with pytest.raises(CorpusError, match="no corpus.json"):
+        train_tokenizer(tmp_path / "nowhere", tmp_path / "d", **SMALL)
+    only_test = tmp_path / "only_test"
+    only_test.mkdir()
+    Dance(make_motion(96, seed=1)).save(only_test / "c.npz")
+    write_corpus(only_test, [Clip("c", only_test / "c.npz", None, "house", "test")])
+    with pytest.raises(CorpusError, match="no clips in the 'train' split"):
+        train_tokenizer(only_test, tmp_path / "e", **SMALL)
+    short = tmp_path / "short"
+    short.mkdir()
+    Dance(make_motion(12, seed=1)).save(short / "s.npz")
+    write_corpus(short, [Clip("s", short / "s.npz", None, "house", "train")])
+    tok = Tokenizer.create(TokenizerConfig.preset("tiny", **SMALL))
+    with pytest.raises(CorpusError, match="no clip of 16 frames"):
+        evaluate_tokenizer(tok, load_corpus(short).clips)
 
 
 def test_lr_schedule():
@@ -158,6 +185,24 @@ def test_cli_train_tokenizer(corpus_dir, tmp_path, capsys):
     rc = cli.main(["train", "tokenizer", "--data", str(tmp_path / "nowhere"), "--out",
                    str(tmp_path / "o"), "--quiet"])
     assert rc == 2 and "no corpus.json" in capsys.readouterr().err
+
+
+def test_train_commands_build_and_parse_without_torch():
+    # Building `rdkit-dance train ...` and parsing every sub-command's arguments loads no
+    # torch: the trainer is imported only when the command runs.
+    code = ("import sys; from rdkit_dance.cli import build_parser; p = build_parser(); "
+            "[p.parse_args(a.split()) for a in ('train tokenizer --data d --out o --levels 1', "
+            "'train style --data d --out o', 'train interpolator --data d --tokenizer t --out o', "
+            "'train all --data d --out o --preset paper')]; "
+            "sys.exit(1 if 'torch' in sys.modules else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_cli_bad_preset_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["train", "tokenizer", "--data", "d", "--out", "o", "--preset", "huge"])
+    assert exc.value.code == 2 and "invalid choice: 'huge'" in capsys.readouterr().err
 
 
 # -- DistributedDataParallel on CPU (gloo), 2 processes --------------------------------------

@@ -20,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..errors import CorpusError
 from ..skeleton import TOP_RATE
 from .loop import Stage, distributed_context, fit
 
@@ -29,9 +30,28 @@ __all__ = ["MotionWindows", "tokenizer_stages", "evaluate_tokenizer", "train_tok
 class MotionWindows:
     """Training windows of root-relative joints and root velocity from a corpus split.
 
-    ``batch(step)`` draws ``batch_size`` windows: a clip with probability proportional to
-    its number of window starts, then a uniform start, from a generator seeded by
-    ``(seed, stage, step)``: the batch of a step never depends on what ran before.
+    ``batcher(stage)(step)`` draws ``batch_size`` windows: a clip with probability
+    proportional to its number of window starts, then a uniform start, from a generator
+    seeded by ``(seed, stage, step)``: the batch of a step never depends on what ran before
+    (what makes resume exact and N ranks equal one process, :func:`~rdkit_dance.train.fit`).
+
+    Parameters
+    ----------
+    clips : sequence of Clip
+        Corpus clips (:func:`rdkit_dance.datasets.load_corpus`); those shorter than
+        ``window`` are skipped.
+    window : int
+        Frames per window (at ``fps``).
+    batch_size : int
+        Windows per batch.
+    seed : int
+    fps : int
+        Frame rate the clips are loaded at (resampled if needed).
+
+    Raises
+    ------
+    CorpusError
+        No clip has ``window`` frames.
     """
 
     def __init__(self, clips: Sequence[Any], window: int, batch_size: int, seed: int,
@@ -46,18 +66,22 @@ class MotionWindows:
             self.rel.append(torch.as_tensor(rel.reshape(len(rel), -1), dtype=torch.float32))
             self.vel.append(torch.as_tensor(vel, dtype=torch.float32))
         if not self.rel:
-            raise ValueError(f"no training clip has {window} frames or more (the window "
-                             f"length); use longer clips or a preset with a shorter window")
+            raise CorpusError(f"no training clip has {window} frames or more (the window "
+                              f"length); use longer clips or a preset with a shorter window")
         self.window, self.batch_size, self.seed = window, batch_size, seed
         starts = np.array([len(r) - window + 1 for r in self.rel], dtype=np.float64)
         self.p = starts / starts.sum()
         self.n_starts = starts.astype(np.int64)
 
     def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every frame of the kept clips: root-relative joints (N, 3J) metres and root
+        velocity (N, 3) m/s, float32 (for the model's normalisation statistics)."""
         import torch
         return torch.cat(self.rel).numpy(), torch.cat(self.vel).numpy()
 
     def batcher(self, stage_id: int) -> Callable[[int], dict]:
+        """``batch(step) -> {"rel": (B, window, 3J), "vel": (B, window, 3)}`` float32
+        tensors for one training stage (``stage_id`` seeds it apart from the others)."""
         import torch
 
         def batch(step: int) -> dict:
@@ -136,12 +160,17 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
         ``joint_acceleration_error_mps2``: the same for the first and second time
         differences of the root-relative joints (what eq. 3's α and β terms train; m/s,
         m/s²); ``per_joint_m`` (24,) the MPJPE per joint.
+
+    Raises
+    ------
+    CorpusError
+        No clip is at least one top code (16 frames) long.
     """
     from ..motion import to_root_relative
     dances = [c.load_dance(fps=tokenizer.fps) for c in clips]
     dances = [d for d in dances if d.n_frames >= TOP_RATE]
     if not dances:
-        raise ValueError(f"no clip of {TOP_RATE} frames or more (one top code) to evaluate on")
+        raise CorpusError(f"no clip of {TOP_RATE} frames or more (one top code) to evaluate on")
     codes = tokenizer.encode_many([d.joints for d in dances], names=[d.name for d in dances])
     recs = tokenizer.decode_many(codes, starts=[d.joints[0, 0] for d in dances],
                                  n_frames=[d.n_frames for d in dances])
@@ -199,6 +228,15 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
         metres), ``root_velocity_error_mps``, ``top_usage`` / ``bottom_usage`` (fraction of
         codes used on the training clips, perplexity), ``test_top_usage`` /
         ``test_bottom_usage``, ``train_seconds``, ``history`` (loss curves), ``config``.
+
+    Raises
+    ------
+    CorpusError
+        No corpus at ``data_dir``, no ``train`` clips, or none as long as the window.
+    CheckpointError
+        ``out_dir`` holds the training state of another config (pass ``resume=False``).
+    ValueError
+        An unknown preset or config field, or ``steps`` below the number of stages.
     """
     from ..datasets import load_corpus
     from ..vqvae import Tokenizer, TokenizerConfig
@@ -214,7 +252,7 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     corpus = load_corpus(data_dir)
     train_clips = corpus.train
     if not train_clips:
-        raise ValueError(f"{data_dir}: the corpus has no clips in the 'train' split")
+        raise CorpusError(f"{data_dir}: the corpus has no clips in the 'train' split")
     eval_split = "test" if corpus.test else "train"
     eval_clips = corpus.test or train_clips
     out_dir = Path(out_dir)
