@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from .errors import CorpusError, FormatError
+from .fileio import atomic_write, read_json
 from .motion import Dance
 from .skeleton import FPS
 
@@ -64,11 +65,16 @@ class Clip:
     split: str = "train"
     extra: dict = field(default_factory=dict)
 
-    def load_dance(self, fps: float | None = 60.0) -> Dance:
+    def load_dance(self, fps: float | None = 60.0, num_joints: int | None = 24) -> Dance:
         """The clip's dance (resampled to ``fps`` unless None), with genre, music and name
-        filled in from the manifest where the file lacks them."""
+        filled in from the manifest where the file lacks them.
+
+        ``num_joints`` (24: every model here is SMPL-24) is checked at load, so a corpus
+        of 17-joint keypoints fails with the file named instead of deep inside training;
+        ``None`` accepts any skeleton.
+        """
         from .formats import load_dance
-        d = load_dance(self.dance, fps=fps)
+        d = load_dance(self.dance, fps=fps, num_joints=num_joints)
         return d.replace(genre=d.genre or self.genre,
                          music=d.music or (str(self.music) if self.music else None),
                          name=self.name)
@@ -127,10 +133,18 @@ class Corpus:
 
 
 _REQUIRED = ("name", "dance", "genre")
+#: Per-clip fields and the JSON types they may have (None: may be null or absent).
+_FIELD_TYPES = {"name": (str,), "dance": (str,), "genre": (str,), "music": (str, type(None)),
+                "split": (str,)}
 
 
 def load_corpus(folder: str | Path, check_files: bool = True) -> Corpus:
     """Read ``corpus.json`` from a folder.
+
+    The file's size and nesting depth are checked before it is parsed (limits
+    ``MAX_JSON_BYTES`` and ``MAX_DEPTH`` of :mod:`rdkit_dance.fileio`), then its structure:
+    an object with a ``clips`` list of objects whose ``name``, ``dance``, ``genre`` (and
+    ``music``, ``split`` where given) are strings.
 
     Raises
     ------
@@ -145,38 +159,54 @@ def load_corpus(folder: str | Path, check_files: bool = True) -> Corpus:
     if not manifest.is_file():
         raise CorpusError(f"{root}: no {MANIFEST} (make one with `rdkit-dance synth --out "
                           f"{root}` or write it by hand; see docs/data.md)")
-    try:
-        data = json.loads(manifest.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CorpusError(f"{manifest}: not valid JSON ({exc})") from None
+    data = read_json(manifest, CorpusError)
     if not isinstance(data, dict) or not isinstance(data.get("clips"), list):
-        raise CorpusError(f"{manifest}: expected an object with a 'clips' list")
+        got = type(data).__name__ if not isinstance(data, dict) else \
+            f"'clips' of type {type(data.get('clips')).__name__}"
+        raise CorpusError(f"{manifest}: expected an object with a 'clips' list, got {got}")
     clips = []
     seen = set()
     for i, c in enumerate(data["clips"]):
         if not isinstance(c, dict):
-            raise CorpusError(f"{manifest}: clip {i} is not an object")
+            raise CorpusError(f"{manifest}: clip {i} is not an object (got "
+                              f"{type(c).__name__})")
         missing = [k for k in _REQUIRED if not c.get(k)]
         if missing:
             raise CorpusError(f"{manifest}: clip {i} lacks {', '.join(missing)}")
+        for k, types in _FIELD_TYPES.items():
+            if k in c and not isinstance(c[k], types):
+                label = repr(c["name"]) if isinstance(c["name"], str) else str(i)
+                raise CorpusError(f"{manifest}: clip {label}: {k!r} must be "
+                                  f"{'a path string' if k in ('dance', 'music') else 'a string'}"
+                                  f", got {type(c[k]).__name__}")
         if c["name"] in seen:
             raise CorpusError(f"{manifest}: clip name {c['name']!r} appears twice")
         seen.add(c["name"])
-        dance = root / c["dance"]
-        music = root / c["music"] if c.get("music") else None
+        try:
+            dance = root / c["dance"]
+            music = root / c["music"] if c.get("music") else None
+        except ValueError as exc:  # e.g. an embedded NUL
+            raise CorpusError(f"{manifest}: clip {c['name']!r}: bad path ({exc})") from None
         split = c.get("split", "train")
         if split not in ("train", "test", "val"):
             raise CorpusError(f"{manifest}: clip {c['name']!r} has split {split!r} "
                               "(use train, val or test)")
         if check_files:
-            if not dance.is_file():
+            if not _is_file(dance):
                 raise CorpusError(f"{manifest}: clip {c['name']!r}: dance file {dance} missing")
-            if music is not None and not music.is_file():
+            if music is not None and not _is_file(music):
                 raise CorpusError(f"{manifest}: clip {c['name']!r}: music file {music} missing")
         extra = {k: v for k, v in c.items() if k not in ("name", "dance", "music", "genre", "split")}
         clips.append(Clip(c["name"], dance, music, str(c["genre"]), split, extra))
     info = {k: v for k, v in data.items() if k != "clips"}
     return Corpus(root, clips, info)
+
+
+def _is_file(p: Path) -> bool:
+    try:
+        return p.is_file()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+        return False
 
 
 def write_corpus(folder: str | Path, clips: list[Clip], **info: Any) -> Path:
@@ -186,9 +216,8 @@ def write_corpus(folder: str | Path, clips: list[Clip], **info: Any) -> Path:
     data = dict(info)
     data["clips"] = [c.to_json(root) for c in clips]
     path = root / MANIFEST
-    tmp = path.with_name(MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    tmp.replace(path)
+    with atomic_write(path, "w") as fh:
+        fh.write(json.dumps(data, indent=1))
     return path
 
 
