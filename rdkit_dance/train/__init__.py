@@ -1,13 +1,17 @@
 """One home for training: the shared loop, every model's recipe, the ``train`` commands.
 
-=====================  =====================================================================
-``train/loop.py``      :func:`fit`, :class:`Stage`, :class:`TrainResult`,
-                       :func:`distributed_context`: resumable atomic checkpoints, DDP
-``train/tokenizer.py`` :func:`train_tokenizer`, :func:`tokenizer_stages`,
-                       :func:`evaluate_tokenizer`, :class:`MotionWindows` (paper 2.1)
-``train/cli.py``       ``rdkit-dance train tokenizer|style|interpolator|all`` (torch-free;
-                       not imported here: the recipes it calls import this package)
-=====================  =====================================================================
+==========================  ===================================================================
+``train/loop.py``           :func:`fit`, :class:`Stage`, :class:`TrainResult`,
+                            :func:`distributed_context`: resumable atomic checkpoints, DDP
+``train/tokenizer.py``      :func:`train_tokenizer`, :func:`tokenizer_stages`,
+                            :func:`evaluate_tokenizer`, :class:`MotionWindows` (paper 2.1)
+``train/style.py``          :func:`train_style` (the style encoder, paper 2.3)
+``train/spans.py``          the interpolators' training data: spans between beats, batches
+``train/interpolator.py``   :func:`train_interpolator`, :func:`train_on_codes`,
+                            :func:`evaluate_spans` (paper 2.3.2)
+``train/cli.py``            ``rdkit-dance train tokenizer|style|interpolator|all`` (torch-free;
+                            not imported here: the recipes it calls import this package)
+==========================  ===================================================================
 
 Every module here imports torch inside its functions: ``import rdkit_dance.train`` and
 building the command line stay light. The models themselves live with their concepts
@@ -16,8 +20,11 @@ building the command line stay light. The models themselves live with their conc
 from __future__ import annotations
 
 from .loop import STATE_FILE, Stage, TrainInterrupted, TrainResult, distributed_context, fit
+from .interpolator import evaluate_spans, train_interpolator, train_on_codes
+from .style import train_style
 from .tokenizer import MotionWindows, evaluate_tokenizer, tokenizer_stages, train_tokenizer
 
 __all__ = ["Stage", "TrainResult", "fit", "distributed_context", "TrainInterrupted",
            "STATE_FILE", "MotionWindows", "train_tokenizer", "tokenizer_stages",
-           "evaluate_tokenizer"]
+           "evaluate_tokenizer", "train_style", "train_interpolator", "train_on_codes",
+           "evaluate_spans"]
