@@ -31,9 +31,9 @@ def read_json(path: Path) -> dict:
 
 def _write_bundle_manifest(folder: Path, preset: str, seed: int, what: str,
                            parts: dict) -> None:
-    """Make an ablation folder a loadable bundle (:func:`rdkit_dance.pipeline.load_bundle`)."""
+    """Make an ablation folder a loadable bundle (:func:`rdkit_dance.bundle.load_bundle`)."""
     from .. import __version__
-    from ..pipeline import BUNDLE_FORMAT
+    from ..bundle import BUNDLE_FORMAT
     manifest = {"bundle_format": BUNDLE_FORMAT, "rdkit_dance": __version__, "preset": preset,
                 "seed": seed, "made_by": "rdkit_dance.tables", "row": what, "parts": parts}
     tmp = folder / "manifest.json.tmp"
@@ -111,7 +111,7 @@ class RowTrainer:
         use the same folder); for the AR row, the full model's bundle (its tokenizer)."""
         key = "ours" if ROW_RECIPES[row].models in ("full", "autoregressive") else row
         if key not in self._loaded:
-            from ..pipeline import load_bundle
+            from ..bundle import load_bundle
             self._loaded[key] = load_bundle(self.folder_for(key))
         return self._loaded[key]
 
@@ -165,7 +165,7 @@ class RowTrainer:
 
     def _interpolators(self, key: str, folder: Path, tokenizer_dir: Path,
                        **overrides: Any) -> dict:
-        from ..train import train_interpolator
+        from ..train.interpolator import train_interpolator
         b = self.budget
         t = time.perf_counter()
         style = {} if overrides.get("use_style", True) is False else {"style_dir": self.style_dir}
@@ -228,7 +228,7 @@ class RowTrainer:
         """The autoregressive baseline on the full tokenizer's codes."""
         if "autoregressive" in self._folders:
             return self._folders["autoregressive"]
-        from ..baselines import train_ar
+        from ..train.ar import train_ar
         full = self.full()
         out = self.models / "autoregressive"
         self.log(f"training the autoregressive baseline ({self.budget.ar_steps} steps)")
