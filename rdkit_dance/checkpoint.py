@@ -1,29 +1,51 @@
-"""Checkpoints every model shares: atomic writes, ``weights_only`` loads, config checks.
+"""Checkpoints every model shares: atomic writes, ``weights_only`` loads, integrity checks.
 
 A checkpoint is a plain dict saved with :func:`torch.save`::
 
     {"format": "rdkit_dance", "version": CHECKPOINT_VERSION, "kind": "tokenizer",
-     "config": {...}, "state": {...}, "extra": {...}}
+     "config": {...}, "state": {...}, "extra": {...}, "sha256": "..."}
 
 ``config`` is a dataclass turned into a dict; ``state`` holds tensors (model/optimizer state
 dicts, statistics); ``extra`` holds plain data (epoch, step, rng state as tensors, metrics).
 Everything is loadable with ``torch.load(weights_only=True)``, so a checkpoint from the
-internet cannot run code. Writes go to a temporary file that is renamed into place, so a kill
-mid-write never leaves a half-written checkpoint.
+internet cannot run code. Writes go to a temporary file that is renamed into place
+(:func:`rdkit_dance.fileio.atomic_write`), so a kill mid-write never leaves a half-written
+checkpoint, and the temporaries of killed runs are removed at the next write.
+
+Integrity, two layers, both checked by :func:`load_checkpoint` before anything is used:
+
+* the zip container's CRC-32 of every record (torch writes them, torch does not check them:
+  200 flipped bytes in a tokenizer once loaded silently and danced 4.7 km tall);
+* ``sha256``: a digest of the whole payload (:func:`payload_digest`: every tensor's dtype,
+  shape and bytes, every config and extra value), written inside the file, so a file copied
+  alone stays checkable. Checkpoints written before it existed have none and load as before.
+
+A bundle folder's ``manifest.json`` records the sha256 and size of every file
+(:func:`write_manifest`); :func:`read_manifest` reads it with bounded size and depth and
+:func:`verify_files` checks the files, the error naming the one that differs.
 """
 from __future__ import annotations
 
 import dataclasses
-import os
+import fnmatch
+import hashlib
+import json
+import re
 from pathlib import Path
-from typing import Any
-from .errors import CheckpointError
+from typing import Any, Iterable
+
+from .errors import BundleError, CheckpointError
+from .fileio import atomic_write, read_json
 
 __all__ = ["CHECKPOINT_VERSION", "CheckpointError", "save_checkpoint", "load_checkpoint",
-           "config_to_dict", "config_from_dict", "load_weights"]
+           "config_to_dict", "config_from_dict", "load_weights", "payload_digest",
+           "file_sha256", "MANIFEST_FILE", "write_manifest", "read_manifest", "verify_files",
+           "verify_bundle"]
 
 #: Bumped when the layout of ``state`` changes incompatibly.
 CHECKPOINT_VERSION = 1
+#: The keys a checkpoint payload may have (any other means a corrupt or foreign file).
+_PAYLOAD_KEYS = {"format", "version", "kind", "config", "state", "extra", "sha256"}
 
 
 def config_to_dict(config: Any) -> dict:
@@ -55,28 +77,119 @@ def config_from_dict(cls: type, data: dict, path: str | Path = "checkpoint") -> 
 
 def save_checkpoint(path: str | Path, kind: str, config: Any, state: dict,
                     extra: dict | None = None) -> Path:
-    """Write a checkpoint atomically (temp file in the same folder, fsync, rename)."""
+    """Write a checkpoint atomically (temp file in the same folder, fsync, rename), with the
+    payload's sha256 inside.
+
+    Raises
+    ------
+    CheckpointError
+        If torch cannot write it (a full disk: torch raises ``RuntimeError``); nothing is
+        left behind.
+    OSError
+        If the file cannot be created (permissions, ``path`` is a folder); names the file.
+    """
     import torch
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": "rdkit_dance", "version": CHECKPOINT_VERSION, "kind": kind,
                "config": config_to_dict(config), "state": state, "extra": extra or {}}
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    payload["sha256"] = payload_digest(payload)
     try:
-        with open(tmp, "wb") as fh:
+        with atomic_write(path) as fh:
             torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: could not write the checkpoint ({_first_line(exc)}); "
+                              "is the disk full?") from None
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
     return path
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0][:200] if text else type(exc).__name__
+
+
+def payload_digest(payload: dict) -> str:
+    """sha256 of a checkpoint payload's content (its ``sha256`` entry left out).
+
+    Canonical, so the digest of what :func:`torch.load` returns equals the digest of what
+    was saved: dict items in sorted key order, floats as ``float.hex``, tensors and arrays
+    as dtype, shape and raw bytes.
+    """
+    h = hashlib.sha256()
+    _feed(h, {k: v for k, v in payload.items() if k != "sha256"})
+    return h.hexdigest()
+
+
+def _feed(h: Any, obj: Any) -> None:
+    """Add ``obj`` to the hash ``h`` unambiguously (type tag, length, content)."""
+    import numpy as np
+
+    if obj is None:
+        h.update(b"N")
+    elif isinstance(obj, bool):
+        h.update(b"T" if obj else b"F")
+    elif isinstance(obj, int):
+        h.update(b"i%d;" % obj)
+    elif isinstance(obj, float):
+        h.update(b"f" + float.hex(obj).encode() + b";")
+    elif isinstance(obj, str):
+        b = obj.encode("utf-8", "surrogatepass")
+        h.update(b"s%d:" % len(b) + b)
+    elif isinstance(obj, (bytes, bytearray)):
+        h.update(b"b%d:" % len(obj) + bytes(obj))
+    elif isinstance(obj, (list, tuple)):
+        h.update((b"l%d:" if isinstance(obj, list) else b"t%d:") % len(obj))
+        for v in obj:
+            _feed(h, v)
+    elif isinstance(obj, dict):
+        h.update(b"d%d:" % len(obj))
+        for k in sorted(obj, key=lambda k: (type(k).__name__, repr(k))):
+            _feed(h, k)
+            _feed(h, obj[k])
+    elif isinstance(obj, np.ndarray):
+        a = np.ascontiguousarray(obj)
+        h.update(f"A{a.dtype.str}{a.shape}:".encode())
+        h.update(a.view(np.uint8).reshape(-1) if a.size else b"")
+    elif isinstance(obj, np.generic):
+        _feed(h, obj.item())
+    else:
+        import torch
+        if isinstance(obj, torch.Tensor):
+            t = obj.detach().cpu().contiguous().reshape(-1)
+            h.update(f"X{obj.dtype}{tuple(obj.shape)}:".encode())
+            if t.numel():
+                h.update(t.view(torch.uint8).numpy())
+        elif isinstance(obj, (torch.dtype, torch.device, torch.Size)):
+            h.update(f"Y{obj!r};".encode())
+        else:
+            raise TypeError(f"cannot checksum a {type(obj).__name__} in a checkpoint")
+
+
+def _check_container(path: Path) -> None:
+    """The zip records' CRC-32s (torch's format is a zip; torch never checks them)."""
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return  # legacy torch format or garbage: torch.load says which
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+    except Exception as exc:  # noqa: BLE001  BadZipFile, zlib.error, OSError, ...
+        raise CheckpointError(f"{path}: corrupt checkpoint ({type(exc).__name__}: "
+                              f"{_first_line(exc)}); re-download it or retrain") from None
+    if bad is not None:
+        raise CheckpointError(f"{path}: corrupt checkpoint (record {bad!r} fails its CRC "
+                              "check: the file was damaged after it was written); "
+                              "re-download it or retrain")
+
+
+_GLOBAL_RE = re.compile(r"unsupported global:?\s*(?:GLOBAL\s+)?([\w.]+)", re.I)
 
 
 def load_checkpoint(path: str | Path, kind: str, config_cls: type | None = None,
                     map_location: str = "cpu") -> tuple[Any, dict, dict]:
-    """Load a checkpoint of a given kind with ``weights_only=True``.
+    """Load a checkpoint of a given kind with ``weights_only=True``, integrity checked.
 
     Returns
     -------
@@ -86,32 +199,53 @@ def load_checkpoint(path: str | Path, kind: str, config_cls: type | None = None,
     Raises
     ------
     CheckpointError
-        Missing or corrupt file, not ours, another kind, or a newer version.
+        Missing or corrupt file (CRC or sha256 mismatch), unsafe content (one line naming
+        what it asked for), not ours, another kind, or a newer version.
     """
-    import pickle
-    import zipfile
-
     import torch
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint")
+    _check_container(path)
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
-    except (RuntimeError, pickle.UnpicklingError, zipfile.BadZipFile, EOFError, OSError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    except Exception as exc:  # noqa: BLE001  whatever torch raises on a bad file is one line
+        text = str(exc)
+        m = _GLOBAL_RE.search(text)
+        if m:
+            raise CheckpointError(f"{path}: not a readable checkpoint (refusing {m.group(1)}: "
+                                  "a checkpoint may hold only tensors and plain data)") from None
+        first = _first_line(exc)
+        if "weights_only" in text or "Weights only" in text:
+            first = "it holds objects a weights-only load refuses"
         raise CheckpointError(f"{path}: not a readable checkpoint ({first})") from None
     if not isinstance(payload, dict) or payload.get("format") != "rdkit_dance":
         raise CheckpointError(f"{path}: not an rdkit_dance checkpoint")
+    unknown = sorted(map(str, set(payload) - _PAYLOAD_KEYS))
+    if unknown:
+        raise CheckpointError(f"{path}: corrupt checkpoint (unexpected entries "
+                              f"{', '.join(unknown)[:120]})")
+    if "sha256" in payload:
+        try:
+            digest = payload_digest(payload)
+        except TypeError as exc:
+            raise CheckpointError(f"{path}: corrupt checkpoint ({exc})") from None
+        if digest != payload["sha256"]:
+            raise CheckpointError(f"{path}: corrupt checkpoint (its content does not match the "
+                                  "sha256 written inside it); re-download it or retrain")
     if payload.get("kind") != kind:
         raise CheckpointError(f"{path}: a {payload.get('kind')!r} checkpoint, expected {kind!r}")
     version = payload.get("version")
     if version != CHECKPOINT_VERSION:
         raise CheckpointError(f"{path}: checkpoint version {version}, this rdkit_dance reads "
                               f"version {CHECKPOINT_VERSION}; retrain or use a matching release")
-    config = payload["config"]
+    config = payload.get("config")
+    if not isinstance(config, dict) or not isinstance(payload.get("state"), dict):
+        raise CheckpointError(f"{path}: corrupt checkpoint (no config or state)")
     if config_cls is not None:
         config = config_from_dict(config_cls, config, path)
-    return config, payload["state"], payload.get("extra", {})
+    extra = payload.get("extra", {})
+    return config, payload["state"], extra if isinstance(extra, dict) else {}
 
 
 def load_weights(model: Any, state: dict, path: str | Path) -> Any:
@@ -119,7 +253,146 @@ def load_weights(model: Any, state: dict, path: str | Path) -> Any:
     fit the model built from the stored config give a :class:`CheckpointError`."""
     try:
         model.load_state_dict(state["model"])
-    except (KeyError, RuntimeError) as exc:
+    except (KeyError, RuntimeError, TypeError, AttributeError) as exc:
         raise CheckpointError(f"{path}: weights do not fit the stored config "
-                              f"({str(exc).splitlines()[0]})") from None
+                              f"({_first_line(exc)})") from None
     return model.eval()
+
+
+# ============================================================================ bundle manifests
+#: A bundle folder's manifest.
+MANIFEST_FILE = "manifest.json"
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+
+
+def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
+    """sha256 of a file's bytes, hex, read in chunks of ``chunk`` bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(chunk), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(folder: str | Path, manifest: dict, files: Iterable[str | Path] | None = None,
+                   exclude: tuple[str, ...] = ("train_state.pt", "*.tmp", ".*")) -> Path:
+    """Write ``folder/manifest.json`` with a ``files`` entry: sha256 and size of each file.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The bundle folder.
+    manifest : dict
+        Everything else the manifest records (format, versions, metrics, ...); not changed.
+    files : iterable of str or Path, optional
+        Files to record, relative to ``folder`` (default: every file below it except the
+        manifest and names matching ``exclude``).
+    exclude : tuple of str
+        :mod:`fnmatch` patterns of file names left out by default: the resumable training
+        state (rewritten by every resumed run, not part of what is loaded), temporaries and
+        hidden files.
+
+    Returns
+    -------
+    Path
+        The manifest written (atomically).
+    """
+    root = Path(folder)
+    if files is None:
+        rels = sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
+                      if p.is_file() and p.name != MANIFEST_FILE
+                      and not any(fnmatch.fnmatch(part, pat) for part in p.relative_to(root).parts
+                                  for pat in exclude))
+    else:
+        rels = sorted(Path(f).as_posix() for f in files)
+    entries = {}
+    for rel in rels:
+        p = root / rel
+        entries[rel] = {"sha256": file_sha256(p), "bytes": p.stat().st_size}
+    out = {**{k: v for k, v in manifest.items() if k != "files"}, "files": entries}
+    path = root / MANIFEST_FILE
+    with atomic_write(path, "w") as fh:
+        fh.write(json.dumps(out, indent=1, default=str))
+    return path
+
+
+def read_manifest(path: str | Path) -> dict:
+    """Read a bundle's ``manifest.json`` (a folder or the file), size and depth bounded.
+
+    Raises
+    ------
+    BundleError
+        Missing, too big, too deep, not JSON, not an object, or a ``files`` entry that is not
+        ``{relative path: {"sha256": 64 hex digits, "bytes": int}}`` (the message names the
+        file).
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / MANIFEST_FILE
+    if not path.is_file():
+        raise BundleError(f"{path.parent}: not a model bundle (no {MANIFEST_FILE}); make one "
+                          f"with `rdkit-dance train all --data CORPUS --out {path.parent}`")
+    try:
+        manifest = read_json(path, BundleError)
+    except FileNotFoundError as exc:  # removed between the check and the read
+        raise BundleError(str(exc)) from None
+    if not isinstance(manifest, dict):
+        raise BundleError(f"{path}: expected a JSON object, got {type(manifest).__name__}")
+    files = manifest.get("files")
+    if files is not None:
+        if not isinstance(files, dict):
+            raise BundleError(f"{path}: 'files' must be an object, got {type(files).__name__}")
+        for rel, entry in files.items():
+            parts = Path(rel).parts
+            if not rel or Path(rel).is_absolute() or ".." in parts or "\\" in rel:
+                raise BundleError(f"{path}: 'files' lists {rel[:80]!r}, not a path inside the "
+                                  "bundle")
+            if not (isinstance(entry, dict) and isinstance(entry.get("sha256"), str)
+                    and _HEX64.match(entry["sha256"])
+                    and type(entry.get("bytes", 0)) is int and entry.get("bytes", 0) >= 0):
+                raise BundleError(f"{path}: 'files' entry {rel[:80]!r} must be "
+                                  '{"sha256": 64 hex digits, "bytes": size}')
+    return manifest
+
+
+def verify_files(folder: str | Path, manifest: dict) -> list[str]:
+    """Check every file the manifest lists against its size and sha256.
+
+    Returns
+    -------
+    list of str
+        The files checked (relative paths); empty for a manifest written before checksums
+        (no ``files`` entry).
+
+    Raises
+    ------
+    BundleError
+        Naming the first file that is missing, of another size or of another sha256.
+    """
+    root = Path(folder)
+    files = manifest.get("files") or {}
+    for rel, entry in files.items():
+        p = root / rel
+        if not p.is_file():
+            raise BundleError(f"{p}: missing (the bundle's {MANIFEST_FILE} lists it); "
+                              "re-download the bundle or retrain with `rdkit-dance train all`")
+        size = p.stat().st_size
+        if "bytes" in entry and size != entry["bytes"]:
+            raise BundleError(f"{p}: {size} bytes, the bundle's {MANIFEST_FILE} records "
+                              f"{entry['bytes']}: the file is incomplete or was changed; "
+                              "re-download the bundle or retrain")
+        digest = file_sha256(p)
+        if digest != entry["sha256"]:
+            raise BundleError(f"{p}: checksum mismatch (sha256 {digest[:12]}..., the bundle's "
+                              f"{MANIFEST_FILE} records {entry['sha256'][:12]}...): the file is "
+                              "corrupt or was changed after the bundle was written; "
+                              "re-download the bundle or retrain")
+    return list(files)
+
+
+def verify_bundle(folder: str | Path) -> dict:
+    """:func:`read_manifest` then :func:`verify_files`; returns the manifest."""
+    manifest = read_manifest(folder)
+    root = Path(folder)
+    verify_files(root if root.is_dir() else root.parent, manifest)
+    return manifest
