@@ -100,7 +100,8 @@ def _cmd_generate(args: Any) -> int:
     out, bvh, video = prepare_outputs(args.out, args.bvh, args.video)
     dance = generate(music, genre=args.genre, seed=args.seed, bundle=args.models,
                      pinned=dict(args.pin) if args.pin else None,
-                     temperature=args.temperature, max_duration=args.max_duration)
+                     temperature=args.temperature, max_duration=args.max_duration,
+                     clean_feet=not args.no_foot_lock)
     files = export(dance, npz=out, bvh=bvh, video=video, music=music, progress=not args.quiet)
     t = dance.meta["timings_s"]
     print(f"{dance.duration:.1f} s dance, {len(dance.key_frames)} key motions, genre "
@@ -119,7 +120,8 @@ def _cmd_demo(args: Any) -> int:
                                       out / "demo_dance.mp4")
     clip = sample_clip()
     music = clip.music
-    dance = generate(music, genre=clip.genre, seed=args.seed, bundle=args.models)
+    dance = generate(music, genre=clip.genre, seed=args.seed, bundle=args.models,
+                     clean_feet=not args.no_foot_lock)
     files = export(dance, npz=npz, bvh=bvh, video=video, music=music, progress=not args.quiet)
     print(f"rdkit-dance demo: a {dance.duration:.1f} s {dance.genre} dance for {music.name} "
           f"({len(dance.key_frames)} beats) in {time.perf_counter() - t0:.1f} s")
@@ -158,6 +160,12 @@ def _models_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--models", default=None, help="bundle folder (default: the bundled one)")
 
 
+def _foot_lock_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-foot-lock", action="store_true",
+                   help="keep the decoder's feet as they are: no grounding, no locking of "
+                        "planted feet (docs/motion-cleanup.md)")
+
+
 def register_cli(sub: Any) -> None:
     """``demo``, ``generate`` and ``render``."""
     p = sub.add_parser("demo", help="make a dance for a bundled track (video + BVH)",
@@ -166,6 +174,7 @@ def register_cli(sub: Any) -> None:
     p.add_argument("--out", default="rdkit_dance_demo", help="output folder (default %(default)s)")
     p.add_argument("--seed", type=seed_arg, default=0)
     _models_arg(p)
+    _foot_lock_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_demo)
 
@@ -184,6 +193,7 @@ def register_cli(sub: Any) -> None:
                    help="graph-walk temperature (> 0)")
     p.add_argument("--max-duration", type=positive_float, default=None,
                    help="use only the first seconds (> 0)")
+    _foot_lock_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_generate)
 

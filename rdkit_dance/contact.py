@@ -3,21 +3,28 @@
 A decoder predicts every joint of every frame on its own, so a foot that should stand still
 on the floor drifts by centimetres per frame ("foot skating"), the most visible flaw of
 generated dance (EDGE's PFC score measures it). The cleanup here is the classic one of
-motion-capture pipelines:
+motion-capture pipelines, measured in ``docs/motion-cleanup.md``:
 
-1. **Detect contacts** (:func:`foot_contacts`): a foot is planted where it is low (within
+1. **Ground** (:func:`ground_feet`): the lower foot is put on the floor on every frame that
+   is not a jump (the decoder's root height floats and sinks by centimetres).
+2. **Detect contacts** (:func:`foot_contacts`): a foot is planted where it is low (within
    ``height`` of the floor) and slow (horizontal speed under ``speed``), for at least
    ``min_frames`` frames.
-2. **Lock** (:func:`lock_feet`): during each contact the ankle is held at one place (the
-   median of where the decoder put it), with a short blend in and out so nothing pops; the
-   leg reaches it by two-bone inverse kinematics (hip fixed, thigh and shin lengths kept, the
-   knee in the plane the decoder chose), and the foot keeps one direction. Bone lengths do
-   not change, so the result stays exactly representable on the SMPL-24 hierarchy (BVH).
+3. **Lock** (:func:`lock_feet`): during each contact the ankle is held at one place (the
+   median of where the decoder put it, sole on the floor) and the foot keeps one direction.
+   Outside contacts the *correction* (locked minus decoded) fades out over ``blend`` frames
+   with a smoothstep, and between two contacts closer than ``2 * blend`` frames it goes from
+   one lock's correction to the next one's, so the foot never jumps. The leg reaches the
+   target by two-bone inverse kinematics (:func:`two_bone_ik`: hip fixed, thigh and shin
+   lengths kept, the knee in the plane the decoder chose), so every bone keeps its length
+   and the result stays exactly representable on the SMPL-24 hierarchy (BVH).
 
-:func:`ground_stats` gives the figures the benchmarks report: contact-foot speed, the share of
-frames with a foot on the floor, and PFC.
+:func:`clean_feet` is steps 1-3 with the measured defaults (what
+:func:`rdkit_dance.pipeline.finish_joints` calls); :func:`ground_stats` gives the figures
+the benchmarks report: contact-foot speed, the share of frames with a foot on the floor, PFC.
+Timing (beat lag) is in :mod:`rdkit_dance.timing`.
 
-Only numpy (and scipy's ndimage for the run-length filters) is used.
+Only numpy and scipy (``ndimage`` for run-length filters and smoothing) are used.
 """
 from __future__ import annotations
 
@@ -29,21 +36,44 @@ from .errors import MotionError
 from .motion import validate_joints
 from .skeleton import FPS, JOINT_INDEX, REST_POSITIONS
 
-__all__ = ["foot_heights", "foot_contacts", "lock_feet", "ground_feet", "ground_stats", "two_bone_ik",
-           "FOOT_HEIGHT", "FOOT_SPEED"]
+__all__ = ["foot_heights", "foot_speeds", "foot_contacts", "ground_feet", "lock_feet",
+           "clean_feet", "two_bone_ik", "ground_stats", "FOOT_HEIGHT", "FOOT_SPEED",
+           "FOOT_MIN_FRAMES", "FOOT_BLEND"]
 
-#: A foot closer than this to the floor (metres) may be planted.
+#: A foot closer than this to the floor (metres) may be planted. The procedural training
+#: dances keep the lower foot within 3 cm on 100 % of frames.
 FOOT_HEIGHT = 0.03
-#: ... and slower than this horizontally (m/s). A planted foot of real mocap moves under
-#: ~0.2 m/s (pivots, weight shifts); a decoder's planted foot slides at up to ~1 m/s, while
-#: a swinging foot moves at 1.5-4 m/s (measured on generated dances, docs/animation.md).
+#: ... and slower than this horizontally (m/s). A planted foot of the training dances moves
+#: at 0.1-0.3 m/s (pivots, weight shifts); a decoder's planted foot slides at up to ~1 m/s,
+#: while a swinging foot moves at 1.5-4 m/s. 1.0 was chosen on generated dances
+#: (docs/motion-cleanup.md): lower thresholds leave slides unlocked, higher ones lock the
+#: start of swings and bend the legs more for little further gain.
 FOOT_SPEED = 1.0
+#: Shortest contact kept, frames (shorter gaps between contacts are closed too).
+FOOT_MIN_FRAMES = 6
+#: Frames over which a lock fades in and out.
+FOOT_BLEND = 4
 
 _SIDES = ("l", "r")
 _LEG = {s: (JOINT_INDEX[f"{s}hip"], JOINT_INDEX[f"{s}knee"], JOINT_INDEX[f"{s}ankle"],
             JOINT_INDEX[f"{s}toes"]) for s in _SIDES}
 #: Height of the ankle joint above the sole in the SMPL rest pose (ankle above toes), m.
 _ANKLE_H = float(REST_POSITIONS[JOINT_INDEX["lankle"], 1] - REST_POSITIONS[JOINT_INDEX["ltoes"], 1])
+#: Two-bone IK starts easing the reach limit at this fraction of the leg's full length, so a
+#: lock that asks for a straight leg straightens the knee smoothly instead of snapping it.
+_SOFT_REACH = 0.97
+
+
+def _check_positive(value: float, name: str) -> float:
+    if not (np.isfinite(value) and value > 0):
+        raise MotionError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _check_count(value: int, name: str, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise MotionError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
 
 
 def foot_heights(joints: Any) -> np.ndarray:
@@ -56,26 +86,44 @@ def foot_heights(joints: Any) -> np.ndarray:
     Returns
     -------
     np.ndarray [shape=(T, 2)], metres, columns left and right.
+
+    Raises
+    ------
+    MotionError
+        Wrong shape or NaN/inf.
     """
     j = validate_joints(joints, name="joints").astype(np.float64)
     return np.stack([np.minimum(j[:, _LEG[s][3], 1], j[:, _LEG[s][2], 1] - _ANKLE_H)
                      for s in _SIDES], axis=1)
 
 
-def _foot_speed(j: np.ndarray, fps: float) -> np.ndarray:
-    """Horizontal speed (m/s) of each foot's midpoint (ankle, toes), (T, 2); central
-    differences, one-sided at the ends."""
+def foot_speeds(joints: Any, fps: float = FPS) -> np.ndarray:
+    """Horizontal speed of each foot's midpoint (between ankle and toes).
+
+    Central differences, one-sided at the ends.
+
+    Parameters
+    ----------
+    joints : array-like [shape=(T, 24, 3)], metres, y-up
+    fps : float
+        Frames per second of ``joints``.
+
+    Returns
+    -------
+    np.ndarray [shape=(T, 2)], m/s, columns left and right; zeros for a single frame.
+    """
+    fps = _check_positive(fps, "fps")
+    j = validate_joints(joints, name="joints").astype(np.float64)
     mid = np.stack([0.5 * (j[:, _LEG[s][2]] + j[:, _LEG[s][3]])[:, [0, 2]] for s in _SIDES],
                    axis=1)
     if len(mid) < 2:
         return np.zeros(mid.shape[:2])
-    v = np.gradient(mid, axis=0) * fps
-    return np.linalg.norm(v, axis=-1)
+    return np.linalg.norm(np.gradient(mid, axis=0) * fps, axis=-1)
 
 
 def foot_contacts(joints: Any, fps: float = FPS, height: float = FOOT_HEIGHT,
-                  speed: float = FOOT_SPEED, min_frames: int = 3) -> np.ndarray:
-    """Frames where each foot is planted.
+                  speed: float = FOOT_SPEED, min_frames: int = FOOT_MIN_FRAMES) -> np.ndarray:
+    """Frames where each foot is planted: low and slow, in runs of at least ``min_frames``.
 
     Parameters
     ----------
@@ -86,19 +134,25 @@ def foot_contacts(joints: Any, fps: float = FPS, height: float = FOOT_HEIGHT,
     speed : float
         Horizontal speed (m/s) under which a low foot is planted.
     min_frames : int
-        Contacts shorter than this are dropped, gaps shorter than this between two contacts
-        of the same foot are closed.
+        Gaps shorter than this between two contacts of the same foot are closed, then
+        contacts shorter than this are dropped.
 
     Returns
     -------
     np.ndarray [shape=(T, 2)], bool, columns left and right.
+
+    Raises
+    ------
+    MotionError
+        Bad joints, or a threshold that is not positive.
     """
     from scipy.ndimage import binary_closing, binary_opening
 
+    height = _check_positive(height, "height")
+    speed = _check_positive(speed, "speed")
+    min_frames = _check_count(min_frames, "min_frames", 1)
     j = validate_joints(joints, name="joints").astype(np.float64)
-    low = foot_heights(j) < height
-    slow = _foot_speed(j, fps) < speed
-    c = low & slow
+    c = (foot_heights(j) < height) & (foot_speeds(j, fps) < speed)
     if min_frames > 1 and len(c) >= min_frames:
         st = np.ones(min_frames, bool)
         for k in range(2):
@@ -113,17 +167,66 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
-def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray,
-                target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def _blend_corrections(segments: list[tuple[int, int]], corr: np.ndarray, n: int,
+                       blend: int) -> tuple[np.ndarray, np.ndarray]:
+    """Spread per-contact corrections over the whole clip.
+
+    ``corr`` (n, D) holds the correction on contact frames (anything elsewhere). Outside
+    contacts it fades to zero over ``blend`` frames (smoothstep, so the foot's velocity stays
+    continuous); in a gap of at most ``2 * blend`` frames between two contacts it goes
+    smoothly from the first contact's last correction to the next one's first. Returns the
+    correction everywhere and the lock weight (1 on contacts, the fade elsewhere).
+    """
+    out = np.zeros_like(corr)
+    weight = np.zeros(n)
+    for i, (a, b) in enumerate(segments):
+        out[a:b] = corr[a:b]
+        weight[a:b] = 1.0
+        # Fade in before the first contact or after a long gap.
+        prev_end = segments[i - 1][1] if i else None
+        if prev_end is None or a - prev_end > 2 * blend:
+            lo = max(0, a - blend)
+            s = _smoothstep((np.arange(lo, a) - (a - blend - 1)) / (blend + 1))
+            out[lo:a] = s[:, None] * corr[a]
+            weight[lo:a] = s
+        # Fade out after, or bridge to the next contact.
+        nxt = segments[i + 1][0] if i + 1 < len(segments) else None
+        if nxt is not None and nxt - b <= 2 * blend:
+            s = _smoothstep((np.arange(b, nxt) - (b - 1)) / (nxt - b + 1))
+            out[b:nxt] = (1 - s)[:, None] * corr[b - 1] + s[:, None] * corr[nxt]
+            weight[b:nxt] = 1.0
+        else:
+            hi = min(n, b + blend)
+            s = 1 - _smoothstep((np.arange(b, hi) - (b - 1)) / (blend + 1))
+            out[b:hi] = s[:, None] * corr[b - 1]
+            weight[b:hi] = s
+    return out, weight
+
+
+def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray,
+                forward: np.ndarray | None = None,
+                soft: float = _SOFT_REACH) -> tuple[np.ndarray, np.ndarray]:
     """Place knee and ankle so the ankle reaches ``target`` with the same bone lengths.
 
     The thigh |knee - hip| and shin |ankle - knee| keep their lengths; the knee stays in the
     plane of the hip, the target and the original knee (the bend the decoder chose). A
-    target out of reach is pulled onto the leg's reach along the hip->target line.
+    target beyond ``soft`` times the leg's reach is eased onto the reach (tanh), so a leg
+    asked to straighten does so smoothly and never past the original stretch.
 
     Parameters
     ----------
-    hip, knee, ankle, target : np.ndarray [shape=(T, 3)]
+    hip, knee, ankle, target : np.ndarray [shape=(T, 3)], metres
+    forward : np.ndarray [shape=(T, 3)], optional
+        A direction the knee may bend towards where the original leg is nearly straight (its
+        bend plane is then ill-defined); its length weights it against the knee's own
+        offset from the hip-ankle line (metres). Default: no such pull.
+    soft : float
+        Fraction of the full reach l1 + l2 where easing starts (0 < soft <= 1).
 
     Returns
     -------
@@ -131,25 +234,33 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray,
     """
     l1 = np.linalg.norm(knee - hip, axis=-1, keepdims=True)
     l2 = np.linalg.norm(ankle - knee, axis=-1, keepdims=True)
+    reach = l1 + l2 - 1e-6
+    d_orig = np.linalg.norm(ankle - hip, axis=-1, keepdims=True)
     to = target - hip
     d = np.linalg.norm(to, axis=-1, keepdims=True)
     u = to / np.maximum(d, 1e-9)
-    d = np.clip(d, np.abs(l1 - l2) + 1e-6, l1 + l2 - 1e-6)
+    # Soft reach limit: from max(soft * reach, the original stretch) to the reach.
+    start = np.minimum(np.maximum(soft * reach, d_orig), reach)
+    room = reach - start
+    eased = start + room * np.tanh((d - start) / np.maximum(room, 1e-9))
+    d = np.where(d > start, np.where(room > 1e-9, eased, start), d)
+    d = np.maximum(d, np.abs(l1 - l2) + 1e-6)
     x = (l1 ** 2 - l2 ** 2 + d ** 2) / (2 * d)          # knee's distance along the hip->ankle axis
     r = np.sqrt(np.maximum(l1 ** 2 - x ** 2, 0.0))       # and away from it
-    pole = (knee - hip) - np.sum((knee - hip) * u, axis=-1, keepdims=True) * u
+    bend = knee - hip
+    if forward is not None:
+        bend = bend + forward
+    pole = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
     pn = np.linalg.norm(pole, axis=-1, keepdims=True)
-    # A straight leg has no bend plane: bend forwards-ish (+z) as a default.
+    # A straight leg with no pull has no bend plane: bend towards +z (SMPL's front).
     fallback = np.cross(u, np.array([1.0, 0.0, 0.0]))
     pole = np.where(pn > 1e-6, pole / np.maximum(pn, 1e-12),
                     fallback / np.maximum(np.linalg.norm(fallback, axis=-1, keepdims=True), 1e-9))
-    new_knee = hip + x * u + r * pole
-    new_ankle = hip + d * u
-    return new_knee, new_ankle
+    return hip + x * u + r * pole, hip + d * u
 
 
 def lock_feet(joints: Any, fps: float = FPS, contacts: np.ndarray | None = None,
-              blend: int = 4, **contact_options: Any) -> np.ndarray:
+              blend: int = FOOT_BLEND, **contact_options: Any) -> np.ndarray:
     """Hold planted feet still (foot locking with two-bone IK).
 
     Parameters
@@ -159,58 +270,65 @@ def lock_feet(joints: Any, fps: float = FPS, contacts: np.ndarray | None = None,
     contacts : np.ndarray [shape=(T, 2)], bool, optional
         Planted frames per foot; default :func:`foot_contacts` with ``contact_options``.
     blend : int
-        Frames over which the lock fades in before and out after a contact.
+        Frames over which a lock fades in before and out after a contact (>= 1); two
+        contacts closer than ``2 * blend`` frames are bridged.
 
     Returns
     -------
-    np.ndarray [shape=(T, 24, 3)], float32. Only hips-down leg joints (knee, ankle, toes)
-    change; every bone keeps its length.
+    np.ndarray [shape=(T, 24, 3)], float32. Only knees, ankles and toes move; every bone
+    keeps its length.
+
+    Raises
+    ------
+    MotionError
+        Bad joints, contacts of the wrong shape, or bad options.
     """
     j = validate_joints(joints, name="joints").astype(np.float64)
+    blend = _check_count(blend, "blend", 1)
     if contacts is None:
         contacts = foot_contacts(j, fps, **contact_options)
-    contacts = np.asarray(contacts, dtype=bool)
+    elif contact_options:
+        raise MotionError(f"give contacts or contact options, not both ({sorted(contact_options)})")
+    contacts = np.asarray(contacts)
     if contacts.shape != (len(j), 2):
         raise MotionError(f"contacts: expected shape ({len(j)}, 2), got {contacts.shape}")
+    contacts = contacts.astype(bool)
     out = j.copy()
     n = len(j)
     heights = foot_heights(j)
+    # The body's forward direction (hips axis x up; SMPL faces +z), for knees that are
+    # straight in the decoded pose and must bend when the lock shortens the leg.
+    across = j[:, JOINT_INDEX["lhip"]] - j[:, JOINT_INDEX["rhip"]]
+    fwd = np.cross(across, np.array([0.0, 1.0, 0.0]))
+    fwd /= np.maximum(np.linalg.norm(fwd, axis=-1, keepdims=True), 1e-9)
     for k, s in enumerate(_SIDES):
         hip, knee, ankle, toes = _LEG[s]
-        target = j[:, ankle].copy()
-        foot = j[:, toes] - j[:, ankle]          # the foot's direction, per frame
+        segs = _segments(contacts[:, k])
+        if not segs:
+            continue
+        foot = j[:, toes] - j[:, ankle]                 # the foot's vector, per frame
         foot_len = np.linalg.norm(foot, axis=-1, keepdims=True)
-        foot_target = foot.copy()
-        weight = np.zeros(n)
-        for a, b in _segments(contacts[:, k]):
+        corr = np.zeros((n, 6))                         # ankle position, foot vector
+        for a, b in segs:
             locked = np.median(j[a:b, ankle], axis=0)
-            locked[1] -= float(np.median(heights[a:b, k]))  # sole on the floor
-            # A planted foot does not turn either: hold its direction (the median one).
+            locked[1] -= float(np.median(heights[a:b, k]))   # sole on the floor
+            # A planted foot does not turn either: hold its (median) direction.
             f_locked = np.median(foot[a:b], axis=0)
             f_locked /= max(float(np.linalg.norm(f_locked)), 1e-9)
-            lo, hi = max(0, a - blend), min(n, b + blend)
-            w = np.ones(hi - lo)
-            ramp_in = np.arange(lo, a)
-            w[: a - lo] = (ramp_in - (a - blend - 1)) / (blend + 1)
-            ramp_out = np.arange(b, hi)
-            w[b - lo:] = ((b + blend) - ramp_out) / (blend + 1)
-            # Where two contacts' ramps overlap, the stronger lock wins.
-            better = w > weight[lo:hi]
-            idx = np.arange(lo, hi)[better]
-            wb = w[better, None]
-            target[idx] = wb * locked + (1 - wb) * j[idx, ankle]
-            fd = wb * f_locked * foot_len[idx] + (1 - wb) * foot[idx]
-            foot_target[idx] = fd / np.maximum(np.linalg.norm(fd, axis=-1, keepdims=True),
-                                               1e-9) * foot_len[idx]
-            weight[lo:hi] = np.maximum(weight[lo:hi], w)
+            corr[a:b, :3] = locked - j[a:b, ankle]
+            corr[a:b, 3:] = f_locked * foot_len[a:b] - foot[a:b]
+        corr, weight = _blend_corrections(segs, corr, n, blend)
         moved = weight > 0
-        if not moved.any():
-            continue
+        target = j[moved, ankle] + corr[moved, :3]
+        fd = foot[moved] + corr[moved, 3:]
+        fd *= foot_len[moved] / np.maximum(np.linalg.norm(fd, axis=-1, keepdims=True), 1e-9)
+        # The forward pull (2 cm at full lock) only matters where the decoded knee is
+        # within ~2 cm of the hip-ankle line; it fades with the lock so nothing jumps.
         new_knee, new_ankle = two_bone_ik(j[moved, hip], j[moved, knee], j[moved, ankle],
-                                          target[moved])
+                                          target, forward=0.02 * weight[moved, None] * fwd[moved])
         out[moved, knee] = new_knee
-        out[moved, toes] = new_ankle + foot_target[moved]
         out[moved, ankle] = new_ankle
+        out[moved, toes] = new_ankle + fd
     return out.astype(np.float32)
 
 
@@ -223,7 +341,15 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     ``max_float`` metres; where both feet are higher than that (a jump) the correction is
     interpolated between the jump's take-off and landing, so the jump keeps its shape. The
     correction is smoothed by a Gaussian of ``sigma`` frames, then no joint is left below
-    y = 0.
+    y = 0. Whole frames move up or down: bone lengths do not change.
+
+    Parameters
+    ----------
+    joints : array-like [shape=(T, 24, 3)], metres, y-up
+    max_float : float
+        Metres: a frame whose lower foot is higher than this is airborne.
+    sigma : float
+        Smoothing of the correction, frames (0: none).
 
     Returns
     -------
@@ -231,6 +357,9 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     """
     from scipy.ndimage import gaussian_filter1d
 
+    max_float = _check_positive(max_float, "max_float")
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise MotionError(f"sigma must be a finite number >= 0, got {sigma!r}")
     j = validate_joints(joints, name="joints").astype(np.float64)
     h = foot_heights(j).min(axis=1)
     c = h.copy()
@@ -248,8 +377,39 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     return j.astype(np.float32)
 
 
+def clean_feet(joints: Any, fps: float = FPS, blend: int = FOOT_BLEND,
+               **contact_options: Any) -> np.ndarray:
+    """Grounded, non-skating feet: :func:`ground_feet` then :func:`lock_feet`.
+
+    The cleanup :func:`rdkit_dance.pipeline.finish_joints` applies to every generated
+    dance (``feet=True``); the defaults were chosen by measurement
+    (``docs/motion-cleanup.md``).
+
+    Parameters
+    ----------
+    joints : array-like [shape=(T, 24, 3)], metres, y-up, floor at y = 0
+    fps : float
+    blend : int
+        See :func:`lock_feet`.
+    **contact_options
+        ``height``, ``speed``, ``min_frames`` of :func:`foot_contacts`.
+
+    Returns
+    -------
+    np.ndarray [shape=(T, 24, 3)], float32, same bone lengths.
+    """
+    return lock_feet(ground_feet(joints), fps=fps, blend=blend, **contact_options)
+
+
 def ground_stats(joints: Any, fps: float = FPS, height: float = FOOT_HEIGHT) -> dict[str, float]:
     """How grounded a dance is: the figures the benchmarks and lessons report.
+
+    Parameters
+    ----------
+    joints : array-like [shape=(T, 24, 3)] (T >= 3), metres, y-up, floor at y = 0
+    fps : float
+    height : float
+        Metres: the lower foot is "on the floor" below this.
 
     Returns
     -------
@@ -261,9 +421,10 @@ def ground_stats(joints: Any, fps: float = FPS, height: float = FOOT_HEIGHT) -> 
     """
     from .metrics import pfc
 
+    height = _check_positive(height, "height")
     j = validate_joints(joints, name="joints", min_frames=3).astype(np.float64)
     h = foot_heights(j)
-    v = _foot_speed(j, fps)
+    v = foot_speeds(j, fps)
     lower = np.argmin(h, axis=1)
     rows = np.arange(len(j))
     on = h[rows, lower] < height

@@ -109,18 +109,23 @@ def choose_style(bundle: Bundle, key_motions: Sequence[Any], genre: str | None =
         clip = style_clip.joints if isinstance(style_clip, Dance) else np.asarray(style_clip)
         return bundle.style.style_from_clip(clip), bundle.style.classify(clip)
     if genre is None:
-        genre = _majority_genre(bundle.graph, key_motions) or bundle.style.genres[0]
+        genre = bundle.graph.majority_genre(key_motions) or bundle.style.genres[0]
     return bundle.style.style_for_genre(genre), genre
 
 
-def finish_joints(joints: np.ndarray, rigid: bool = True) -> np.ndarray:
-    """Decoded joints -> a dance's joints: rigid SMPL-24 bones (optional), feet on the floor.
+def finish_joints(joints: np.ndarray, rigid: bool = True, feet: bool = True) -> np.ndarray:
+    """Decoded joints -> a dance's joints: rigid SMPL-24 bones (optional), feet on the floor,
+    planted feet locked (optional).
 
-    See :func:`rdkit_dance.skeleton.rigid_bones` and :func:`rdkit_dance.motion.feet_on_floor`.
+    See :func:`rdkit_dance.skeleton.rigid_bones`, :func:`rdkit_dance.motion.feet_on_floor`
+    and, for ``feet=True``, :func:`rdkit_dance.contact.clean_feet` (docs/motion-cleanup.md).
     """
+    from .contact import clean_feet
+
     if rigid:
         joints = rigid_bones(joints)
-    return feet_on_floor(joints)
+    joints = feet_on_floor(joints)
+    return clean_feet(joints) if feet else joints
 
 
 def dance_from_codes(joints: np.ndarray, music: Any, key_frames: np.ndarray,
@@ -135,53 +140,13 @@ def dance_from_codes(joints: np.ndarray, music: Any, key_frames: np.ndarray,
                        **meta})
 
 
-def _majority_genre(graph, nodes):  # TEMPORARY until TransitionGraph.majority_genre lands
-    if hasattr(graph, "majority_genre"):
-        return graph.majority_genre(nodes)
-    counts: dict[str, int] = {}
-    for node in nodes:
-        for g, c in graph.g.nodes[node].get("genres", {}).items():
-            counts[g] = counts.get(g, 0) + c
-    return max(sorted(counts), key=counts.get) if counts else None
-
-
-def _decode(tokenizer, top_codes, bottom_codes, n_frames, chunk_top=256, margin_top=8):
-    # TEMPORARY until Tokenizer.decode_codes lands
-    if hasattr(tokenizer, "decode_codes"):
-        return tokenizer.decode_codes(top_codes, bottom_codes, n_frames)
-    import torch
-
-    from .motion import from_root_relative
-    from .skeleton import TOP_RATE
-    top = np.asarray(top_codes, dtype=np.int64)
-    bottom = np.asarray(bottom_codes, dtype=np.int64)
-    n_top = len(top)
-    bottom = np.concatenate([bottom, np.full(4 * n_top - len(bottom), bottom[-1])])
-    rel_parts, vel_parts = [], []
-    model = tokenizer.model
-    with torch.no_grad():
-        for a in range(0, n_top, chunk_top):
-            b = min(n_top, a + chunk_top)
-            lo, hi = max(0, a - margin_top), min(n_top, b + margin_top)
-            t = torch.as_tensor(top[lo:hi][None])
-            bt = torch.as_tensor(bottom[4 * lo:4 * hi][None])
-            rel, vel = model.decode(t, bt)
-            s, e = TOP_RATE * (a - lo), TOP_RATE * (a - lo) + TOP_RATE * (b - a)
-            rel_parts.append(rel[0, s:e].cpu().numpy())
-            vel_parts.append(vel[0, s:e].cpu().numpy())
-    rel = np.concatenate(rel_parts)[:n_frames]
-    vel = np.concatenate(vel_parts)[:n_frames]
-    rel = rel.reshape(len(rel), -1, 3).astype(np.float32)
-    return from_root_relative(rel, vel, np.zeros(3), fps=FPS).astype(np.float32)
-
-
 # -- the pipeline ----------------------------------------------------------------------------
 
 def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: Any = None,
              pinned: Mapping[int, Any] | None = None, bundle: Bundle | str | Path | None = None,
              temperature: float = 1.0, no_repeat: bool = True, interp_temperature: float = 0.0,
              dead_end: str = "nearest", max_duration: float | None = None,
-             rigid: bool = True) -> Dance:
+             rigid: bool = True, clean_feet: bool = True) -> Dance:
     """Make a dance for a piece of music (the paper's figure 1).
 
     Parameters
@@ -212,6 +177,9 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         Use only the first seconds of the music.
     rigid : bool
         Give the decoded joints fixed SMPL-24 bone lengths (:func:`finish_joints`).
+    clean_feet : bool
+        Ground the feet and lock planted ones (:func:`finish_joints` ``feet``; on by default,
+        docs/motion-cleanup.md).
 
     Returns
     -------
@@ -264,7 +232,8 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
 
     # 4. Codes -> joints (root path from the velocity decoder), rigid bones, feet on the floor.
     t = time.perf_counter()
-    joints = finish_joints(_decode(bundle.tokenizer, top, bottom, n_frames), rigid)
+    joints = finish_joints(bundle.tokenizer.decode_chunked(top, bottom, np.zeros(3), n_frames), rigid,
+                           feet=clean_feet)
     timings["decode"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
 
@@ -272,7 +241,7 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
                             {"walk": [[s.beat, list(s.node), s.how] for s in path.log],
                              "timings_s": timings,
                              "bundle": str(bundle.path) if bundle.path else None,
-                             "style_genre": style_genre})
+                             "style_genre": style_genre, "clean_feet": bool(clean_feet)})
 
 
 def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", seed: int = 0,
