@@ -2,7 +2,7 @@
 
 The ``_ref_*`` functions below are deliberately literal re-implementations of the published
 evaluation code (loops, argument order and known slips kept), transcribed for comparison
-only; the library's vectorised code in ``rdkit_dance/metrics.py`` must agree with them to
+only; the library's vectorised code in ``rdkit_dance/metrics/`` must agree with them to
 1e-6 relative. Sources:
 
 - google/aistplusplus_api ``aist_plusplus/features/utils.py``, ``features/kinetic.py`` and
