@@ -100,7 +100,7 @@ def validate_joints(joints: Any, num_joints: int | None = NUM_JOINTS, name: str 
         raise MotionError(f"{name}: {bad.sum()} NaN/inf values, first at frame {frames[0]} "
                           f"({len(frames)} frames affected)")
     if arr.size:
-        big = float(np.abs(arr).max())
+        big = max(float(arr.max()), -float(arr.min()))  # no |arr| temporary
         if big > MAX_COORD_M:
             frame = int(np.nonzero((np.abs(arr) > MAX_COORD_M).any(axis=(1, 2)))[0][0])
             raise MotionError(f"{name}: a joint coordinate of {big:.3g} m (first at frame "
@@ -200,7 +200,7 @@ def resample_joints(joints: np.ndarray, fps_in: float, fps_out: float = FPS) -> 
     out = np.empty((n_out,) + joints.shape[1:], dtype=joints.dtype)
     # In chunks of output frames: the float64 temporaries stay small whatever the length
     # (each output frame is computed alone, so the result is the same bit for bit).
-    chunk = 8192
+    chunk = max(1, 1_000_000 // max(1, int(np.prod(joints.shape[1:], dtype=np.int64))))
     for a in range(0, n_out, chunk):
         t_out = np.arange(a, min(a + chunk, n_out)) / fps_out
         x = t_out * fps_in

@@ -502,7 +502,7 @@ def bvh_forward_kinematics(bvh: BvhData, motion: np.ndarray | None = None,
     check_cells(T, N, bvh.path)
     pos = np.empty((T, N, 3))
     rot_all = np.empty((T, N, 3, 3)) if rotations else None
-    block = 4096
+    block = max(64, 1_000_000 // max(N, 1))  # frames per block: ~72 MB of rotations at most
     for a in range(0, T, block):
         mb = motion[a:a + block]
         B = mb.shape[0]
