@@ -322,8 +322,16 @@ def load_dance(path: str | Path, fps: float | None = None, num_joints: int | Non
 
 
 def save_dance(dance: Dance, path: str | Path, **kwargs: Any) -> Path:
-    """Write a dance; ``.npz`` or ``.bvh`` by extension. Returns the path written."""
+    """Write a dance; ``.npz`` or ``.bvh`` by extension. Returns the path written.
+
+    Raises
+    ------
+    FormatError
+        Another extension, or ``path`` is a folder (nothing is written either way).
+    """
     path = Path(path)
+    if path.is_dir():
+        raise FormatError(f"{path}: is a folder; name a file such as {path / 'dance.npz'}")
     ext = path.suffix.lower()
     if ext == ".npz":
         return save_npz(dance, path, **kwargs)

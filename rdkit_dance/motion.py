@@ -139,7 +139,8 @@ def check_plausible(joints: np.ndarray, name: str = "joints", stacklevel: int = 
         return extent  # size 0: a placeholder (all zeros), not a unit mistake
     if extent > hi:
         unit, f = min(_UNIT_GUESSES.items(), key=lambda kv: abs(np.log(extent * kv[1] / 1.7)))
-        hint = f"if it is in {unit}, multiply the joints by {f:g} ({extent * f:.2f} m)"
+        hint = (f"if it is in {unit}, multiply the joints by {f:g} ({extent * f:.2f} m)"
+                if lo <= extent * f <= hi else "check its units")
     else:
         f = 10.0 ** round(float(np.log10(1.7 / extent)))
         hint = f"was it scaled down? x {f:g} would make it {extent * f:.2f} m"
