@@ -1,4 +1,4 @@
-"""Benchmark: the tiny style encoder and pose interpolators on the sample corpus (SPEC 5).
+"""Benchmark: the tiny style encoder and pose interpolators on the sample corpus.
 
 Prints the figures recorded in ``docs/interpolator.md``:
 

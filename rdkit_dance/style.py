@@ -1,4 +1,4 @@
-"""The style vector S: a small genre-classifying encoder over a motion clip (SPEC section 5).
+"""The style vector S: a small genre-classifying encoder over a motion clip.
 
 The paper (section 2.3, citing its ref. [27]) conditions the pose interpolator on a 512-d
 style vector produced by "a style-embedding network on a dance clip". We build the simplest
@@ -136,8 +136,9 @@ def style_features(joints: np.ndarray, fps: float = FPS) -> np.ndarray:
     -------
     np.ndarray [shape=(T, 144)], float32
         ``joints - root`` (72) then its time derivative (72; the first frame repeats the
-        second). Root-relative so the same move anywhere on the floor looks the same
-        (SPEC section 3); velocities because genre is as much about tempo and energy as pose.
+        second). Root-relative so the same move anywhere on the floor looks the same (as
+        the tokenizer sees motion); velocities because genre is as much about tempo and
+        energy as pose.
     """
     joints = np.asarray(joints, dtype=np.float64)   # float64: velocities amplify rounding
     rel = joints - joints[:, :1]

@@ -182,7 +182,7 @@ def _check_key_frames(key_frames: Sequence[int], n_frames: int) -> np.ndarray:
 
 def plan_top_keys(key_frames: Sequence[int], key_top: Sequence[int]
                   ) -> tuple[np.ndarray, np.ndarray, list[dict]]:
-    """Reconcile key motions that share a top code slot (the decision SPEC 5 leaves open).
+    """Reconcile key motions that share a top code slot (a decision the paper leaves open).
 
     A key frame f claims top slot ``f // 16``. At 3.75 Hz there are one or two top codes per
     beat, so consecutive key frames often fall into one slot, each with its own top code.
@@ -271,7 +271,7 @@ def interpolate_dance(top_model: PoseInterpolator, bottom_model: PoseInterpolato
     key_frames : sequence of int [shape=(K,)]
         Strictly increasing motion frames (60 fps), K >= 2, in ``0 .. n_frames - 1``.
     key_motions : sequence of (int, int) [length K]
-        ``(top_code, bottom_code)`` of each key motion (SPEC 4: ``top[f // 16], bottom[f // 4]``).
+        ``(top_code, bottom_code)`` of each key motion (``top[f // 16], bottom[f // 4]`` of its clip).
     n_frames : int
         Length of the dance, frames.
     style : np.ndarray [shape=(style_dim,)], optional

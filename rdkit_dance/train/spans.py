@@ -36,7 +36,7 @@ class CodedClip:
     top_codes : np.ndarray [shape=(ceil(T/16),)], int
     bottom_codes : np.ndarray [shape=(ceil(T/4),)], int
     key_frames : np.ndarray [shape=(K,)], int
-        Beat frames (60 fps) where key motions sit (SPEC 4).
+        Beat frames (60 fps) where key motions sit.
     style : np.ndarray [shape=(style_dim,)] or None
         The clip's style vector S.
     """
@@ -58,7 +58,7 @@ def clip_beat_frames(clip: Any, dance: Any, fps: float = 60.0) -> np.ndarray:
     Returns
     -------
     np.ndarray [shape=(K,)], int64
-        Motion frames ``round(fps * t)`` inside the dance, increasing (SPEC 4).
+        Motion frames ``round(fps * t)`` inside the dance, increasing.
     """
     extra = getattr(clip, "extra", {}) or {}
     frames = None
@@ -82,7 +82,7 @@ def clip_beat_frames(clip: Any, dance: Any, fps: float = 60.0) -> np.ndarray:
 
 
 def _track_beats(music: Path) -> np.ndarray:
-    """Beat times (s) of a music file with the project's beat tracker (SPEC 1)."""
+    """Beat times (s) of a music file with the project's beat tracker (:func:`rdkit_dance.audio.load_music`)."""
     from ..audio import load_music
     return np.asarray(load_music(music).beat_times, dtype=np.float64)
 
