@@ -13,12 +13,17 @@ behave (SPEC section 4, issue 4).
    genre, no-repeat): dead ends hit, distinct key motions, immediate repeats and jumps per 100
    beats, pins reached along edges, and milliseconds per walk (measured under load on a shared
    machine unless said otherwise).
+3. **The walk editor** (``--editor``, needs the bundled models): milliseconds to draw the walk
+   strip (fixed 80 px height) for 16 and 64 beats, to refresh the app after a choice, and
+   seconds for :meth:`rdkit_dance.graph_view.WalkEditor.make_dance` on 10 s of the sample
+   track.
 
 Usage::
 
     python benchmarks/bench_graph.py                          # 24-clip corpus, oracle (+ bundle)
     python benchmarks/bench_graph.py --train-tokenizer 600    # also a tokenizer trained here
     python benchmarks/bench_graph.py --data data/samples/corpus --tokenizer DIR --json out.json
+    python benchmarks/bench_graph.py --clips 8 --seeds 20 --editor   # + the editor's timings
 """
 from __future__ import annotations
 
@@ -96,6 +101,42 @@ def pose_space_vectors(graph, corpus):
     return lambda n: (thumb(n) - thumb(n)[:1]).ravel()
 
 
+def editor_stats(repeats: int = 5) -> dict:
+    """Timings of the walk editor on the bundled models' graph (milliseconds, except
+    ``make_dance_s``): the strip picture, an app refresh after a choice, a dance."""
+    from rdkit_dance.graph_view import WalkEditor, tokenizer_thumbnails, walk_strip_png
+    from rdkit_dance.pipeline import load_bundle
+    bundle = load_bundle()
+    graph = bundle.graph.copy()
+    thumbs = tokenizer_thumbnails(bundle.tokenizer)
+    out = {}
+    for n in (16, 64):
+        poses = [thumbs(node) for node in walk(graph, n, seed=0).nodes]
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            walk_strip_png(poses)
+        out[f"strip_{n}_ms"] = 1000 * (time.perf_counter() - t0) / repeats
+    ed = WalkEditor(graph, thumbnails=thumbs, genre="house", n_beats=16, bundle=bundle)
+    ed.widget
+    ed.rewalk(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        ed.choose(ed.candidates()[0][0])
+        ed.undo()
+    out["choose_and_undo_ms"] = 1000 * (time.perf_counter() - t0) / repeats
+    t0 = time.perf_counter()
+    ed.make_dance(max_duration=10.0, show=False)
+    out["make_dance_s"] = time.perf_counter() - t0
+    out["make_dance_beats"] = len(ed.dance.key_frames)
+    # generate()'s own stages; the rest of make_dance_s is loading the music and its beats.
+    out["generate_stages_s"] = {k: round(v, 3) for k, v in ed.dance.meta["timings_s"].items()}
+    ed.choose(ed.candidates()[0][0])                  # an edit, then the dance again
+    t0 = time.perf_counter()
+    ed.make_dance(max_duration=10.0, show=False)
+    out["make_dance_again_s"] = time.perf_counter() - t0
+    return out
+
+
 def print_recovery(name: str, r: dict) -> None:
     for level, rr in (("top+bottom", r), ("top only", r["top_only"])):
         m = rr["mean"]
@@ -122,6 +163,8 @@ def main(argv=None) -> int:
                     help="also build from librosa-tracked beats (the paper's way)")
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--beats", type=int, default=100)
+    ap.add_argument("--editor", action="store_true",
+                    help="also time the walk editor (needs data/samples/bundle)")
     ap.add_argument("--json", help="write all figures to this file")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -190,6 +233,15 @@ def main(argv=None) -> int:
             results["pins"][name] = p
             print(f"  pins: {p['reached_along_edges']} of {p['pins']} random pins reached along "
                   f"edges, {p['jumps']} needed a jump")
+    if args.editor:
+        e = editor_stats()
+        results["editor"] = e
+        print(f"\n== walk editor: strip picture {e['strip_16_ms']:.0f} ms (16 beats), "
+              f"{e['strip_64_ms']:.0f} ms (64 beats); choose + undo with the app up "
+              f"{e['choose_and_undo_ms']:.0f} ms; make_dance on 10 s of music "
+              f"({e['make_dance_beats']} beats) {e['make_dance_s']:.1f} s the first time "
+              f"(generate's stages: {e['generate_stages_s']}), {e['make_dance_again_s']:.2f} s "
+              "after an edit")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1, default=str))
         print(f"\nwrote {args.json}")

@@ -129,6 +129,7 @@ class WalkEditor:
         self._widget = None
         self._png_cache: dict = {}
         self._strip_key: tuple | None = None
+        self._music: tuple | None = None      # ((path, max_duration), Music) last loaded
 
     # -- state ---------------------------------------------------------------------------------
     @property
@@ -335,8 +336,15 @@ class WalkEditor:
         music = music if music is not None else self.music
         if music is None:
             music = sample_music_path()
-        m = music if isinstance(music, Music) else load_music(music, fps=FPS,
-                                                              max_duration=max_duration)
+        if isinstance(music, Music):
+            m = music
+        else:
+            # One slot: clicking "make dance" again after an edit does not track the beats
+            # again (the first time costs seconds: librosa's import and JIT compilation).
+            key = (str(music), max_duration)
+            if self._music is None or self._music[0] != key:
+                self._music = (key, load_music(music, fps=FPS, max_duration=max_duration))
+            m = self._music[1]
         # The beats generate() puts key motions on (it makes the same call).
         k = len(beat_key_frames(m.beat_frames, int(round(m.duration * FPS))))
         pins = {b: n for b, n in enumerate(self.nodes[:k])}
