@@ -497,3 +497,138 @@ def test_cmu_salsa_is_a_plausible_dancer(path, tmp_path):
     assert np.median(cos) > np.cos(np.radians(30))
     back = read_bvh(write_bvh(d.slice(0, 600), tmp_path / "s.bvh"))
     assert np.linalg.norm(back.joints - J[:600], axis=-1).max() < 5e-3
+
+
+# ----------------------------------------------------------------------------- hostile sizes
+@pytest.mark.parametrize("frame_time,message", [
+    ("3600", r"Frame Time 3600 s is fewer than 1 frame per second"),      # was 7.2 GB
+    ("1e9", r"Frame Time 1e9 s is fewer than 1 frame per second"),        # was 3.9 TiB
+    ("5e-324", r"Frame Time 5e-324 s is more than 10000 frames per second"),  # OverflowError
+    ("0", r"Frame Time '0' must be a positive number"),
+    ("-0.01", r"Frame Time '-0.01' must be a positive number"),
+    ("nan", r"Frame Time 'nan' must be a positive number"),
+    ("inf", r"Frame Time 'inf' must be a positive number"),
+])
+def test_frame_times_outside_the_limits(tmp_path, frame_time, message):
+    path = _write(tmp_path, _GOOD.replace("Frame Time: 0.0166667", f"Frame Time: {frame_time}"))
+    with pytest.raises(FormatError, match=rf"x\.bvh: line 18: {message}"):
+        read_bvh(path, mapping="none", fps=60)
+
+
+def test_frame_rate_limits_can_be_raised(tmp_path, monkeypatch):
+    path = _write(tmp_path, _GOOD.replace("Frame Time: 0.0166667", "Frame Time: 2"))
+    monkeypatch.setenv("RDKIT_DANCE_MIN_FPS", "0.1")
+    d = read_bvh(path, mapping="none")
+    assert d.fps == 0.5 and d.n_frames == 2
+    assert read_bvh(path, mapping="none", fps=60).n_frames == 121
+    # Resampling is bounded before allocating: 2 frames at 0.5 fps -> 121 frames at 60 fps.
+    monkeypatch.setenv("RDKIT_DANCE_MAX_FRAMES", "100")
+    with pytest.raises(FormatError, match=r"x\.bvh: resampling 2 frames from 0\.5 to 60 fps "
+                                          r"gives 121 frames, which is more than the limit of "
+                                          r"100 \(set RDKIT_DANCE_MAX_FRAMES to raise it\)"):
+        read_bvh(path, mapping="none", fps=60)
+
+
+def _nested(depth: int) -> str:
+    return ("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 1 Xposition\n"
+            + "".join(f"JOINT j{i}\n{{\nOFFSET 0 0.001 0\n" for i in range(depth))
+            + "}\n" * (depth + 1) + "MOTION\nFrames: 1\nFrame Time: 0.01\n0\n")
+
+
+def test_deep_nesting_is_bounded_not_recursive(tmp_path, monkeypatch):
+    """A BVH nested 1000 deep once ended in RecursionError: the hierarchy is parsed with an
+    explicit stack and the depth limited; raised past Python's recursion limit, it parses."""
+    import sys
+    path = _write(tmp_path, _nested(1000))
+    with pytest.raises(FormatError, match=r"x\.bvh: line 603: joints nested 201 deep is more "
+                                          r"than the limit of 200 \(set RDKIT_DANCE_MAX_DEPTH"):
+        parse_bvh(path)
+    deep = sys.getrecursionlimit() + 500
+    monkeypatch.setenv("RDKIT_DANCE_MAX_DEPTH", str(deep + 10))
+    monkeypatch.setenv("RDKIT_DANCE_MAX_JOINTS", str(deep + 10))
+    b = parse_bvh(_write(tmp_path, _nested(deep), "deeper.bvh"))
+    assert len(b.names) == deep + 1 and b.parents[-1] == deep - 1
+
+
+def test_joint_frame_and_cell_limits(tmp_path, monkeypatch):
+    path = _write(tmp_path, _GOOD)
+    monkeypatch.setenv("RDKIT_DANCE_MAX_JOINTS", "2")
+    with pytest.raises(FormatError, match=r"line 10: 3 joints and End Sites is more than the "
+                                          r"limit of 2"):
+        parse_bvh(path)
+    monkeypatch.delenv("RDKIT_DANCE_MAX_JOINTS")
+    monkeypatch.setenv("RDKIT_DANCE_MAX_FRAMES", "1")
+    with pytest.raises(FormatError, match=r"line 17: 'Frames: 2' is more than the limit of 1"):
+        parse_bvh(path)
+    monkeypatch.delenv("RDKIT_DANCE_MAX_FRAMES")
+    monkeypatch.setenv("RDKIT_DANCE_MAX_FRAME_JOINTS", "5")
+    with pytest.raises(FormatError, match=r"2 frames x 3 joints and End Sites is more than the "
+                                          r"limit of 5"):
+        parse_bvh(path)
+    monkeypatch.delenv("RDKIT_DANCE_MAX_FRAME_JOINTS")
+    monkeypatch.setenv("RDKIT_DANCE_MAX_FILE_BYTES", "100")
+    with pytest.raises(FormatError, match=r"the file's size, 2\d\d bytes, is more than the "
+                                          r"limit of 100"):
+        parse_bvh(path)
+    with pytest.raises(FormatError, match=r"frame count '9{40}' is not an integer"):
+        monkeypatch.delenv("RDKIT_DANCE_MAX_FILE_BYTES")
+        parse_bvh(_write(tmp_path, _GOOD.replace("Frames: 2", "Frames: " + "9" * 5000)))
+
+
+def test_blocks_give_the_same_numbers(tmp_path):
+    """Forward kinematics runs in blocks of frames (1000 frames for 1000 nodes): the result
+    is what each frame gives alone, at the block edges too."""
+    n = 999  # 111 chains of 9 joints under the root
+    chain = "".join(f"JOINT j{{c}}_{i}\n{{\nOFFSET 0.01 0 0\nCHANNELS 1 Zrotation\n"
+                    for i in range(9)) + "}\n" * 9
+    text = ("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zrotation\n"
+            + "".join(chain.replace("{c}", str(c)) for c in range(111)) + "}\n")
+    rng = np.random.default_rng(0)
+    motion = rng.normal(size=(2100, n + 3))
+    text += "MOTION\nFrames: 2100\nFrame Time: 0.01\n" + "\n".join(
+        " ".join(f"{v:.6f}" for v in row) for row in motion) + "\n"
+    b = parse_bvh(_write(tmp_path, text))
+    assert np.array_equal(b.motion, np.round(motion, 6))
+    pos, rot = bvh_forward_kinematics(b, rotations=False)
+    assert rot is None and pos.shape == (2100, n + 1, 3)
+    for t in (0, 999, 1000, 1001, 2099):
+        alone, _ = bvh_forward_kinematics(b, b.motion[t:t + 1])
+        assert np.array_equal(pos[t], alone[0]), t
+
+
+def test_write_bvh_to_a_folder_or_a_full_disk_leaves_nothing(tmp_path):
+    import subprocess
+    import sys
+    (tmp_path / "out.bvh").mkdir()
+    with pytest.raises(FormatError, match=r"out\.bvh: is a folder; name a file such as"):
+        write_bvh(Dance(_dancer(T=5)), tmp_path / "out.bvh")
+    assert list((tmp_path / "out.bvh").iterdir()) == []
+    code = f"""
+import resource, signal
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+import numpy as np
+from rdkit_dance import Dance
+from rdkit_dance.skeleton import REST_POSITIONS
+d = Dance(joints=np.repeat(REST_POSITIONS[None], 200, 0))
+try:
+    d.save({str(tmp_path / 'full.bvh')!r})
+except OSError as exc:
+    print("OSError:", exc)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert "OSError: [Errno 27] File too large: " in out.stdout, out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.bvh"]
+
+
+def test_read_bvh_checks_plausibility(tmp_path):
+    from rdkit_dance.errors import PlausibilityWarning
+    d = Dance(_dancer(T=20))
+    path = write_bvh(d, tmp_path / "d.bvh", units="cm")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_bvh(path)  # detected as centimetres, converted: no warning
+    with pytest.warns(PlausibilityWarning, match=r"d\.bvh: the figure spans \d+ m per frame.*"
+                                                 r"centimetres"):
+        read_bvh(path, scale=1.0)  # told it is metres
