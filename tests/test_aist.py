@@ -6,6 +6,7 @@ import json
 import os
 import pickle
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -324,3 +325,114 @@ def test_cli_main_reports_bad_input_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.startswith("rdkit-dance aist-corpus: error: ")
     assert "no such folder" in err and "Traceback" not in err
+
+
+# ----------------------------------------------------------------------------- pickle bombs
+def _numpy_multiarray():
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy < 2
+        from numpy.core import multiarray
+    return multiarray
+
+
+class _Reduce:
+    """Pickles as ``func(*args)`` (with ``state`` set by BUILD when given)."""
+
+    def __init__(self, func, args, state=None):
+        self.func, self.args, self.state = func, args, state
+
+    def __reduce__(self):
+        return (self.func, self.args) if self.state is None else (self.func, self.args, self.state)
+
+
+BOMBS = [
+    ("list(range(5e7))", lambda: _Reduce(list, (range(50_000_000),)),
+     r"refusing list\(\): 50,000,0\d\d elements built is more than the limit of 2,000,000"),
+    ("bytes(1e10)", lambda: _Reduce(bytes, (10 ** 10,)), r"refusing bytes\(\): "),
+    ("bytearray(1e10)", lambda: _Reduce(bytearray, (10 ** 10,)), r"refusing bytearray\(\): "),
+    ("tuple(range(1e18))", lambda: _Reduce(tuple, (range(10 ** 18),)), r"refusing tuple\(\): "),
+    ("set(range(1e8))", lambda: _Reduce(set, (range(10 ** 8),)), r"refusing set\(\): "),
+    ("ndarray((1e8,), object)", lambda: _Reduce(np.ndarray, ((10 ** 8,), "O")),
+     r"refusing a direct numpy\.ndarray\(\.\.\.\) call"),
+    ("_reconstruct of 1e9 elements", lambda: _Reduce(
+        _numpy_multiarray()._reconstruct, (np.ndarray, (10 ** 9,), b"b")),
+     r"refusing _reconstruct with a non-empty shape"),
+    ("array state with 8 of 8e9 bytes", lambda: _Reduce(
+        _numpy_multiarray()._reconstruct, (np.ndarray, (0,), b"b"),
+        (1, (10 ** 9,), np.dtype("f8"), False, b"\0" * 8)),
+     r"refusing a numpy array of shape \(1000000000,\) and dtype float64 with 8 bytes"),
+    ("structured dtype", lambda: np.zeros(3, dtype=[("a", "f8"), ("b", "i4")]),
+     r"refusing numpy\.dtype\('V12'\): only numeric and string dtypes"),
+    ("datetime dtype", lambda: np.zeros(3, dtype="M8[s]"), r"refusing numpy\.dtype"),
+]
+
+
+@pytest.mark.parametrize("label,make,message", BOMBS, ids=[b[0] for b in BOMBS])
+def test_pickle_bombs_are_refused_before_they_grow(tmp_path, label, make, message):
+    """The issue's 54-byte ``list(range(5e7))`` reached 1.9 GB before it was rejected; every
+    allowed constructor now charges what it would build first."""
+    path = _dump(tmp_path / f"{NAME}.pkl", {"smpl_poses": make(), "smpl_trans": 0})
+    assert path.stat().st_size < 400
+    with pytest.raises(FormatError, match=rf"{NAME}\.pkl: unsafe pickle, {message}"):
+        load_dance(path)
+
+
+def test_object_array_pickle_is_refused_in_a_fresh_interpreter(tmp_path):
+    """numpy's ndarray.__setstate__ crashes the interpreter (SIGSEGV) on an object array
+    whose item list is short; such dtypes are refused before numpy sees them (checked in a
+    subprocess, so a crash would fail this test rather than end the run)."""
+    mod = _numpy_multiarray()._reconstruct.__module__
+    blob = pickle.dumps({"smpl_poses": _Reduce(
+        _numpy_multiarray()._reconstruct, (np.ndarray, (0,), b"b"),
+        (1, (10 ** 6,), np.dtype("O"), False, [None])), "smpl_trans": 0}, protocol=4)
+    assert mod.encode() in blob
+    path = tmp_path / "obj.pkl"
+    path.write_bytes(blob)
+    code = ("from rdkit_dance.aist import load_aist_pkl\n"
+            f"try:\n    load_aist_pkl({str(path)!r})\nexcept ValueError as e:\n    print(e)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr[-500:]
+    assert "unsafe pickle, refusing numpy.dtype('O8')" in out.stdout
+
+
+def test_opcode_count_and_budget_can_be_raised(tmp_path, monkeypatch):
+    sets = tmp_path / "sets.pkl"
+    sets.write_bytes(b"\x80\x04](" + b"\x8f" * 5000 + b"e.")  # a list of 5000 empty sets
+    monkeypatch.setenv("RDKIT_DANCE_MAX_PICKLE_ITEMS", "1000")
+    with pytest.raises(FormatError, match=r"sets\.pkl: unsafe pickle, refusing the pickle: "
+                                          r"1,001\+ opcodes is more than the limit of 1,000"):
+        safe_load_pickle(sets)
+    monkeypatch.setenv("RDKIT_DANCE_MAX_PICKLE_ITEMS", "10000")
+    assert len(safe_load_pickle(sets)) == 5000
+
+
+def test_real_numbers_frames_and_size_limits(tmp_path, monkeypatch):
+    data = _motion(T=30)
+    path = _dump(tmp_path / "c.pkl", {**data, "smpl_poses": data["smpl_poses"] * 1j})
+    with pytest.raises(FormatError, match=r"'smpl_poses' must be real numbers, got dtype "
+                                          r"complex128"):
+        load_dance(path)
+    path = _dump(tmp_path / f"{NAME}.pkl", data)
+    monkeypatch.setenv("RDKIT_DANCE_MAX_FRAMES", "20")
+    with pytest.raises(FormatError, match=r"'smpl_poses': 30 frames is more than the limit"):
+        load_dance(path)
+    monkeypatch.delenv("RDKIT_DANCE_MAX_FRAMES")
+    monkeypatch.setenv("RDKIT_DANCE_MAX_FILE_BYTES", "1000")
+    with pytest.raises(FormatError, match=r"the file's size, [\d,]+ bytes, is more than"):
+        load_dance(path)
+
+
+def test_hostile_keys_are_shown_safely(tmp_path):
+    path = _dump(tmp_path / "k.pkl", {(1, 2): 0, 10 ** 4000: 1, "poses": 2})
+    with pytest.raises(FormatError, match=r"keys: \['<int>', '<tuple>', 'poses'\]"):
+        load_dance(path)
+
+
+def test_keypoints_need_24_joints_where_asked(tmp_path):
+    path = _dump(tmp_path / f"{NAME}.pkl", {"keypoints3d": np.full((5, 17, 3), 50.0)})
+    assert load_dance(path).num_joints == 17
+    with pytest.raises(FormatError, match=r"17 joints \(coco17\); this needs 24 \(SMPL-24\) "
+                                          r"\(AIST\+\+ keypoints: pass keypoints='smpl24'\)"):
+        load_dance(path, num_joints=24)
