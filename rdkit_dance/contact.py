@@ -62,6 +62,8 @@ _ANKLE_H = float(REST_POSITIONS[JOINT_INDEX["lankle"], 1] - REST_POSITIONS[JOINT
 #: Two-bone IK starts easing the reach limit at this fraction of the leg's full length, so a
 #: lock that asks for a straight leg straightens the knee smoothly instead of snapping it.
 _SOFT_REACH = 0.97
+#: Frames a jump's take-off or landing may be widened by (ground_feet).
+_TAKEOFF = 12
 
 
 def _check_positive(value: float, name: str) -> float:
@@ -322,10 +324,15 @@ def lock_feet(joints: Any, fps: float = FPS, contacts: np.ndarray | None = None,
         target = j[moved, ankle] + corr[moved, :3]
         fd = foot[moved] + corr[moved, 3:]
         fd *= foot_len[moved] / np.maximum(np.linalg.norm(fd, axis=-1, keepdims=True), 1e-9)
-        # The forward pull (2 cm at full lock) only matters where the decoded knee is
-        # within ~2 cm of the hip-ankle line; it fades with the lock so nothing jumps.
+        # Where the lock shortens a leg the decoder had nearly straight, its bend plane is
+        # ill-defined (the knee within millimetres of the hip-ankle line): pull the knee
+        # forwards by up to 2 cm, in proportion to the shortening, so it bends the way knees
+        # do. A leg the lock does not shorten keeps the decoder's plane exactly.
+        shorten = (np.linalg.norm(j[moved, ankle] - j[moved, hip], axis=-1)
+                   - np.linalg.norm(target - j[moved, hip], axis=-1))
+        pull = 0.02 * np.clip(shorten / 0.02, 0.0, 1.0)[:, None] * fwd[moved]
         new_knee, new_ankle = two_bone_ik(j[moved, hip], j[moved, knee], j[moved, ankle],
-                                          target, forward=0.02 * weight[moved, None] * fwd[moved])
+                                          target, forward=pull)
         out[moved, knee] = new_knee
         out[moved, ankle] = new_ankle
         out[moved, toes] = new_ankle + fd
@@ -339,7 +346,8 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     changing within a beat) that :func:`rdkit_dance.motion.feet_on_floor`'s slow floor
     estimate leaves in. Here the lower foot's height ``h(t)`` is removed wherever it is under
     ``max_float`` metres; where both feet are higher than that (a jump) the correction is
-    interpolated between the jump's take-off and landing, so the jump keeps its shape. The
+    interpolated between the jump's take-off and landing (the height minima either side),
+    so the jump keeps its shape and height. The
     correction is smoothed by a Gaussian of ``sigma`` frames, then no joint is left below
     y = 0. Whole frames move up or down: bone lengths do not change.
 
@@ -366,6 +374,18 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     air = h >= max_float
     if air.all():
         return j.astype(np.float32)
+    # A jump starts where the feet leave their floor level, not where they pass max_float:
+    # widen each airborne run to the height minima on either side (take-off and landing),
+    # or the rise below max_float would be flattened and the jump lowered by max_float.
+    # (At most _TAKEOFF frames: a real take-off or landing from the floor to max_float is
+    # far shorter, and a slow rise is float to remove, not a jump.)
+    for a, b in _segments(air):
+        lo, hi = a, b        # the run is [a, b); widened, frames lo and hi - 1 are the minima
+        while lo > max(0, a - _TAKEOFF) and h[lo - 1] < h[lo]:
+            lo -= 1
+        while hi < min(len(h), b + _TAKEOFF) and h[hi] < h[hi - 1]:
+            hi += 1
+        air[lo + 1 if lo < a else lo:hi - 1 if hi > b else hi] = True
     if air.any():
         t = np.arange(len(h))
         c[air] = np.interp(t[air], t[~air], h[~air])

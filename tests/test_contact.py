@@ -1,0 +1,330 @@
+"""Grounded feet (rdkit_dance.contact) and beats on time (rdkit_dance.timing).
+
+Every dance here is made by the test: a walk by forward kinematics whose stance foot slides,
+a still dancer, a jump, key poses placed exactly on known beats. One end-to-end check runs
+the shipped bundle (generate with and without the cleanup).
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pytest
+
+from rdkit_dance.contact import (clean_feet, foot_contacts, foot_heights, foot_speeds,
+                                 ground_feet, ground_stats, lock_feet, two_bone_ik)
+from rdkit_dance.errors import MetricsError, MotionError
+from rdkit_dance.skeleton import JOINT_INDEX, bone_lengths, forward_kinematics, rest_pose
+from rdkit_dance.timing import beat_lag, beat_offsets, motion_beat_frames, speed_profile
+
+FPS = 60
+
+
+def _on_floor(j: np.ndarray) -> np.ndarray:
+    """Lower foot on y = 0 on every frame (a perfectly grounded dancer)."""
+    j = j.copy()
+    j[..., 1] -= foot_heights(j).min(axis=1)[:, None]
+    return j
+
+
+def sliding_walk(n_frames: int = 240, slide: float = 0.3) -> np.ndarray:
+    """A walk in place by forward kinematics, then a drift of ``slide`` m/s.
+
+    Legs swing in opposition (hip flexion), the swinging leg bends its knee so its foot
+    lifts, the ankles keep the feet flat. The root is first moved so the stance foot (the lower one) stays exactly still, a
+    clean walk; then the whole body drifts forward, so every planted foot slides at
+    ``slide`` m/s, the decoder flaw foot locking removes.
+    """
+    t = np.arange(n_frames)
+    phase = 2 * np.pi * t / 60.0                      # one stride per second
+    poses = np.zeros((n_frames, 24, 3))
+    swing = 0.25 * np.sin(phase)
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        hip, knee = -sign * swing, 0.15 + 0.9 * np.maximum(0.0, sign * np.cos(phase)) ** 2
+        poses[:, JOINT_INDEX[f"{side}hip"], 0] = hip
+        poses[:, JOINT_INDEX[f"{side}knee"], 0] = knee      # bent while swinging forward
+        poses[:, JOINT_INDEX[f"{side}ankle"], 0] = -(hip + knee)   # the foot stays flat
+    j = _on_floor(forward_kinematics(poses))
+    stance = np.argmin(foot_heights(j), axis=1)
+    feet = np.stack([j[:, JOINT_INDEX["lankle"]], j[:, JOINT_INDEX["rankle"]]], axis=1)
+    shift = np.zeros((n_frames, 3))
+    for k in range(1, n_frames):                      # hold the stance foot still
+        s = stance[k]
+        shift[k] = shift[k - 1] - (feet[k, s] - feet[k - 1, s]) * [1, 0, 1]
+    j = j + shift[:, None]
+    j[..., 2] += (slide / FPS) * t[:, None]
+    return j.astype(np.float32)
+
+
+def still_dancer(n_frames: int = 50) -> np.ndarray:
+    return _on_floor(np.repeat(rest_pose()[None], n_frames, axis=0)).astype(np.float32)
+
+
+# -- contacts and locking -----------------------------------------------------------------
+
+def test_clean_walk_is_grounded_and_still_sliding_one_is_not():
+    clean = ground_stats(sliding_walk(slide=0.0))
+    slid = ground_stats(sliding_walk(slide=0.3))
+    assert clean["grounded"] == 1.0 and slid["grounded"] == 1.0
+    assert clean["contact_speed"] < 0.08                  # the stance foot is still
+    assert slid["contact_speed"] > 0.25                   # ... and slides at 0.3 m/s
+
+
+def test_foot_cleanup_lowers_contact_speed_of_a_sliding_walk():
+    j = sliding_walk()
+    before = ground_stats(j)
+    out = clean_feet(j)
+    after = ground_stats(out)
+    assert after["contact_speed"] < 0.45 * before["contact_speed"]
+    assert after["contact_speed"] < 0.15
+    assert after["pfc"] <= before["pfc"]
+    assert after["grounded"] > 0.95
+    # Each planted stretch: the locked foot barely moves.
+    c = foot_contacts(j)
+    v = foot_speeds(out)
+    assert np.median(v[c]) < 0.05
+    # The swing is kept: the swinging foot still lifts off the floor.
+    assert foot_heights(out).max() > 0.05
+
+
+def test_lock_keeps_every_bone_length_and_moves_only_legs():
+    j = sliding_walk()
+    out = lock_feet(j)
+    np.testing.assert_allclose(bone_lengths(out), bone_lengths(j), atol=1e-5)
+    legs = [JOINT_INDEX[n] for n in ("lknee", "rknee", "lankle", "rankle", "ltoes", "rtoes")]
+    others = [k for k in range(24) if k not in legs]
+    np.testing.assert_array_equal(out[:, others], j[:, others])
+    assert np.abs(out[:, legs] - j[:, legs]).max() > 0.01
+
+
+def squat_drift(n_frames: int = 120, slide: float = 0.3) -> np.ndarray:
+    """Knees bent (room to reach), the whole body drifting forwards at ``slide`` m/s."""
+    poses = np.zeros((n_frames, 24, 3))
+    for side in ("l", "r"):
+        poses[:, JOINT_INDEX[f"{side}hip"], 0] = -0.5
+        poses[:, JOINT_INDEX[f"{side}knee"], 0] = 1.0
+        poses[:, JOINT_INDEX[f"{side}ankle"], 0] = -0.5
+    trans = np.zeros((n_frames, 3))
+    trans[:, 2] = slide / FPS * np.arange(n_frames)
+    return _on_floor(forward_kinematics(poses, trans)).astype(np.float32)
+
+
+def test_lock_does_not_make_feet_jump_between_close_contacts():
+    """Two contacts of one foot 3 frames apart hold the foot at two places 15 cm apart: the
+    lock goes from one to the other over the gap instead of jumping there in one frame."""
+    j = squat_drift(60)
+    contacts = np.ones((len(j), 2), bool)
+    contacts[29:32, 0] = False                    # the left foot's contact breaks briefly
+    out = lock_feet(j, contacts=contacts)
+    ankle = out[:, JOINT_INDEX["lankle"], [0, 2]]
+    apart = np.linalg.norm(ankle[28] - ankle[32])
+    assert apart > 0.1                                         # two different places
+    steps = np.linalg.norm(np.diff(ankle, axis=0), axis=-1)
+    assert steps.max() < 0.45 * apart                          # spread over the gap
+    np.testing.assert_allclose(steps[:28], 0.0, atol=1e-6)     # held still before
+    np.testing.assert_allclose(steps[32:], 0.0, atol=1e-6)     # and after
+    np.testing.assert_allclose(bone_lengths(out), bone_lengths(j), atol=1e-5)
+
+
+def test_still_dancer_is_planted_on_every_frame_and_left_alone():
+    j = still_dancer()
+    assert foot_contacts(j).all()
+    feet = [JOINT_INDEX[n] for n in ("lankle", "rankle", "ltoes", "rtoes")]
+    for out in (lock_feet(j), clean_feet(j)):
+        # Nothing moves but the soles settling onto the floor (SMPL's rest feet differ in
+        # height by 0.4 mm; a straight knee answers that with millimetres).
+        np.testing.assert_allclose(out[:, feet][..., [0, 2]], j[:, feet][..., [0, 2]], atol=1e-5)
+        np.testing.assert_allclose(out, j, atol=3e-3)
+        assert np.abs(foot_heights(out)).max() < 1e-5
+    s = ground_stats(j)
+    assert s["contact_speed"] == pytest.approx(0.0, abs=1e-9) and s["grounded"] == 1.0
+
+
+def test_swinging_foot_is_not_a_contact():
+    j = sliding_walk(slide=0.0)
+    c = foot_contacts(j)
+    h = foot_heights(j)
+    assert not c[h > 0.05].any()                          # a lifted foot is never planted
+    assert 0.3 < c.mean() < 0.95                          # stance phases are
+
+
+def test_two_bone_ik_reaches_reachable_targets_and_keeps_lengths():
+    rng = np.random.default_rng(0)
+    hip = np.zeros((50, 3))
+    knee = hip + [0.0, -0.4, 0.05]
+    ankle = knee + [0.0, -0.4, -0.05]
+    target = ankle + rng.normal(scale=0.05, size=(50, 3))
+    target[:, 1] = np.maximum(target[:, 1], -0.7)         # within 0.97 of the 0.80 m reach
+    k2, a2 = two_bone_ik(hip, knee, ankle, target)
+    np.testing.assert_allclose(a2, target, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(k2 - hip, axis=1), np.linalg.norm(knee - hip, axis=1))
+    np.testing.assert_allclose(np.linalg.norm(a2 - k2, axis=1), np.linalg.norm(ankle - knee, axis=1))
+    far = hip + [0.0, -2.0, 0.0]                          # out of reach: eased onto it
+    _, a3 = two_bone_ik(hip, knee, ankle, far)
+    assert np.all(np.linalg.norm(a3 - hip, axis=1) <= 0.81)
+
+
+# -- grounding and jumps --------------------------------------------------------------------
+
+def test_ground_feet_removes_float_and_keeps_a_jump():
+    j = still_dancer(180).astype(np.float64)
+    t = np.arange(180)
+    drift = 0.03 * np.sin(2 * np.pi * t / 150.0)           # floats and sinks by 3 cm
+    jump = np.zeros(180)
+    air = (t >= 80) & (t < 110)
+    jump[air] = 0.3 * np.sin(np.pi * (t[air] - 80) / 30.0)  # 30 cm, half a second
+    j[..., 1] += (drift + jump)[:, None]
+    out = ground_feet(j)
+    h = foot_heights(out).min(axis=1)
+    ground = (t < 70) | (t >= 120)
+    assert np.abs(h[ground]).max() < 0.005
+    assert h.min() >= -1e-6
+    # The jump keeps its height (within the drift it rode on) and its shape.
+    assert h[95] == pytest.approx(0.3, abs=0.02)
+    assert (h[83:107] > 0.05).all()
+    np.testing.assert_allclose(bone_lengths(out), bone_lengths(j), atol=1e-5)
+
+
+def test_ground_feet_leaves_an_all_airborne_clip_alone():
+    j = still_dancer(20)
+    j[..., 1] += 0.5
+    np.testing.assert_allclose(ground_feet(j), j, atol=1e-6)
+
+
+# -- bad input ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fn", [foot_heights, foot_speeds, foot_contacts, lock_feet, ground_feet,
+                                clean_feet, ground_stats])
+def test_wrong_shape_is_a_motion_error(fn):
+    with pytest.raises(MotionError):
+        fn(np.zeros((30, 23, 3)))
+
+
+@pytest.mark.parametrize("fn", [foot_heights, foot_contacts, lock_feet, ground_feet, clean_feet,
+                                ground_stats])
+def test_nan_is_a_motion_error_naming_the_frame(fn):
+    j = still_dancer(30)
+    j[7, 3, 1] = np.nan
+    with pytest.raises(MotionError, match="7"):
+        fn(j)
+
+
+@pytest.mark.parametrize("kwargs", [{"speed": -1.0}, {"height": 0.0}, {"min_frames": 0},
+                                    {"speed": float("nan")}])
+def test_bad_contact_options_are_motion_errors(kwargs):
+    with pytest.raises(MotionError):
+        foot_contacts(still_dancer(), **kwargs)
+
+
+def test_bad_lock_arguments_are_motion_errors():
+    j = still_dancer()
+    with pytest.raises(MotionError, match="contacts"):
+        lock_feet(j, contacts=np.ones((len(j) - 1, 2), bool))
+    with pytest.raises(MotionError, match="blend"):
+        lock_feet(j, blend=0)
+    with pytest.raises(MotionError, match="not both"):
+        lock_feet(j, contacts=np.ones((len(j), 2), bool), speed=0.5)
+    with pytest.raises(MotionError, match="max_float"):
+        ground_feet(j, max_float=-0.1)
+
+
+# -- beats on time --------------------------------------------------------------------------
+
+def key_poses_on_beats(beats: np.ndarray, n_frames: int, delay: int = 0) -> np.ndarray:
+    """Two key poses, alternating, reached exactly on each beat (+ ``delay`` frames), eased
+    in and out (smoothstep: still on the beat, fastest half way): speed minima on the beats."""
+    a = rest_pose().astype(np.float64)
+    b = a.copy()
+    b[JOINT_INDEX["lwrist"]] += [0.0, 0.4, 0.2]
+    b[JOINT_INDEX["rwrist"]] += [0.0, 0.4, -0.2]
+    b[:, 1] -= 0.05                                     # a knee dip, the whole body
+    keys = np.asarray(beats) + delay
+    t = np.arange(n_frames)
+    i = np.clip(np.searchsorted(keys, t, side="right") - 1, 0, len(keys) - 2)
+    u = np.clip((t - keys[i]) / (keys[i + 1] - keys[i]), 0.0, 1.0)
+    w = u * u * (3 - 2 * u)
+    start = np.where((i % 2 == 0)[:, None, None], a, b)
+    end = np.where((i % 2 == 0)[:, None, None], b, a)
+    return start + w[:, None, None] * (end - start)
+
+
+def test_lag_is_zero_when_key_motions_sit_exactly_on_the_beats():
+    beats = np.arange(30, 600, 30)
+    j = key_poses_on_beats(beats, 630)
+    assert set(beats[1:-1]) <= set(motion_beat_frames(j))
+    assert beat_lag(j, beats) == 0.0
+    np.testing.assert_array_equal(beat_offsets(j, beats)[1:-1], 0.0)
+
+
+@pytest.mark.parametrize("delay", [-4, 3, 6])
+def test_lag_measures_a_known_delay(delay):
+    beats = np.arange(30, 600, 30)
+    j = key_poses_on_beats(beats, 640, delay=delay)
+    assert beat_lag(j, beats) == delay
+
+
+def test_lag_with_uneven_beats_and_a_window():
+    rng = np.random.default_rng(1)
+    beats = np.cumsum(rng.integers(24, 40, size=20)) + 10
+    j = key_poses_on_beats(beats, int(beats[-1]) + 30, delay=5)
+    assert abs(beat_lag(j, beats) - 5) <= 1
+
+
+def test_a_window_narrower_than_the_delay_finds_nothing():
+    beats = np.arange(30, 600, 30)
+    j = key_poses_on_beats(beats, 640, delay=6)
+    assert beat_lag(j, beats, window=6) == 6
+    assert np.isnan(beat_lag(j, beats, window=3))
+    assert np.isnan(beat_offsets(j, beats, window=3)).all()
+
+
+def test_still_dancer_has_no_motion_beats_and_no_lag():
+    j = still_dancer(120)
+    assert len(motion_beat_frames(j)) == 0
+    assert np.isnan(beat_lag(j, [30, 60, 90]))
+
+
+def test_speed_profile_is_slowest_on_the_key_frames():
+    beats = np.arange(30, 600, 30)
+    p = speed_profile(key_poses_on_beats(beats, 630), beats)
+    assert p.shape == (31,) and int(np.argmin(p)) == 15
+    with pytest.raises(MetricsError):
+        speed_profile(key_poses_on_beats(beats, 630), [3])
+
+
+def test_bad_beats_are_metrics_errors():
+    j = key_poses_on_beats(np.arange(30, 300, 30), 330)
+    with pytest.raises(MetricsError, match="NaN"):
+        beat_lag(j, [30, np.nan])
+    with pytest.raises(MetricsError, match="window"):
+        beat_lag(j, [30, 60], window=-1)
+    with pytest.raises(MotionError):
+        beat_lag(j[:2], [1])
+
+
+# -- the pipeline flag ----------------------------------------------------------------------
+
+def test_no_foot_lock_flag_parses():
+    from rdkit_dance.commands import register_cli
+    ap = argparse.ArgumentParser()
+    register_cli(ap.add_subparsers(dest="cmd"))
+    assert ap.parse_args(["generate", "x.wav", "--out", "d.npz", "--no-foot-lock"]).no_foot_lock
+    assert not ap.parse_args(["generate", "x.wav", "--out", "d.npz"]).no_foot_lock
+    assert ap.parse_args(["demo", "--no-foot-lock"]).no_foot_lock
+
+
+def test_generate_cleans_feet_by_default_and_the_flag_turns_it_off():
+    pytest.importorskip("torch")
+    from rdkit_dance.pipeline import finish_joints, generate, load_bundle, sample_music_path
+    bundle = load_bundle()
+    raw = generate(sample_music_path(), seed=0, bundle=bundle, max_duration=8.0,
+                   clean_feet=False)
+    clean = generate(sample_music_path(), seed=0, bundle=bundle, max_duration=8.0)
+    assert clean.meta["clean_feet"] and not raw.meta["clean_feet"]
+    np.testing.assert_array_equal(clean.joints, clean_feet(raw.joints))
+    assert ground_stats(clean.joints)["contact_speed"] < ground_stats(raw.joints)["contact_speed"]
+    np.testing.assert_allclose(bone_lengths(clean.joints), bone_lengths(raw.joints), atol=1e-5)
+    # finish_joints is the one step generate() and the baselines share.
+    j = raw.joints
+    np.testing.assert_array_equal(finish_joints(j, rigid=False, feet=True),
+                                  clean_feet(finish_joints(j, rigid=False, feet=False)))
