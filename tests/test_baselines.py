@@ -59,6 +59,8 @@ def _bone_lengths(joints: np.ndarray) -> np.ndarray:
 
 
 def _valid(d: Dance, music, rigid: bool = True) -> None:
+    """A dance of the music's length, on its beats; with ``clean_feet=False`` (only rigid
+    bones and feet on the floor after decoding) no joint is under the floor."""
     assert isinstance(d, Dance)
     assert d.fps == 60
     assert d.joints.shape == (int(round(music.duration * 60)), 24, 3)
@@ -106,9 +108,9 @@ def test_key_pose_is_the_decoded_code(bundle):
 
 
 def test_graph_linear_dance_valid_deterministic_and_on_key_poses(bundle, music):
-    a = bl.graph_linear_dance(music, bundle, genre="house", seed=1)
-    b = bl.graph_linear_dance(music, bundle, genre="house", seed=1)
-    c = bl.graph_linear_dance(music, bundle, genre="house", seed=2)
+    a = bl.graph_linear_dance(music, bundle, genre="house", seed=1, clean_feet=False)
+    b = bl.graph_linear_dance(music, bundle, genre="house", seed=1, clean_feet=False)
+    c = bl.graph_linear_dance(music, bundle, genre="house", seed=2, clean_feet=False)
     _valid(a, music)
     np.testing.assert_array_equal(a.joints, b.joints)
     assert a.meta["key_motions"] != c.meta["key_motions"]
@@ -118,7 +120,8 @@ def test_graph_linear_dance_valid_deterministic_and_on_key_poses(bundle, music):
     assert all(tuple(k) in house for k in a.meta["key_motions"])
     # Without the rigid skeleton, on each key frame the body is exactly the decoded key pose
     # and in between every coordinate is linear (bones shrink: the point of the baseline).
-    raw = bl.graph_linear_dance(music, bundle, genre="house", seed=1, rigid=False)
+    raw = bl.graph_linear_dance(music, bundle, genre="house", seed=1, rigid=False,
+                                clean_feet=False)
     _valid(raw, music, rigid=False)
     rel = raw.joints - raw.joints[:, :1]
     for f, k in zip(raw.key_frames, raw.meta["key_motions"]):
@@ -126,6 +129,23 @@ def test_graph_linear_dance_valid_deterministic_and_on_key_poses(bundle, music):
         np.testing.assert_allclose(rel[f], pose - pose[:1], atol=1e-5)
     # Root held at the origin horizontally.
     np.testing.assert_allclose(a.joints[:, 0, [0, 2]], 0.0, atol=1e-5)
+
+
+def test_baselines_finish_joints_as_generate_does(bundle, music):
+    """Every baseline ends with generate's own post-processing: the default (feet cleaned) is
+    exactly pipeline.finish_joints's foot step applied to the clean_feet=False dance."""
+    from rdkit_dance.contact import clean_feet
+    tok = bundle.tokenizer
+    torch.manual_seed(0)
+    ar = bl.CodeAR(bl.ARConfig(k_top=tok.k_top, k_bottom=tok.k_bottom, n_layer=1, n_embd=32,
+                               context=16)).eval()
+    makers = [lambda **kw: bl.graph_linear_dance(music, bundle, seed=1, **kw),
+              lambda **kw: bl.random_keys_dance(music, bundle, seed=1, **kw),
+              lambda **kw: bl.ar_dance(music, ar, tok, seed=1, **kw)]
+    for make in makers:
+        plain, cleaned = make(clean_feet=False), make()
+        np.testing.assert_array_equal(clean_feet(plain.joints), cleaned.joints)
+        assert cleaned.name == plain.name and cleaned.name.startswith("generated_")
 
 
 def test_graph_linear_unknown_genre(bundle, music):
@@ -148,8 +168,8 @@ def test_too_few_beats(bundle):
 # -- (b) random key motions -------------------------------------------------------------------
 
 def test_random_keys_dance_valid_deterministic_uniform_nodes(bundle, music):
-    a = bl.random_keys_dance(music, bundle, genre="waltz", seed=4)
-    b = bl.random_keys_dance(music, bundle, genre="waltz", seed=4)
+    a = bl.random_keys_dance(music, bundle, genre="waltz", seed=4, clean_feet=False)
+    b = bl.random_keys_dance(music, bundle, genre="waltz", seed=4, clean_feet=False)
     c = bl.random_keys_dance(music, bundle, genre="waltz", seed=5)
     _valid(a, music)
     np.testing.assert_array_equal(a.joints, b.joints)
@@ -168,7 +188,7 @@ def test_random_keys_are_not_graph_transitions(bundle, music):
     """Drawn uniformly, many consecutive pairs are not edges of the graph."""
     d = bl.random_keys_dance(music, bundle, seed=0)
     keys = [tuple(k) for k in d.meta["key_motions"]]
-    non_edges = sum(not bundle.graph.g.has_edge(a, b) for a, b in zip(keys, keys[1:]))
+    non_edges = sum(not bundle.graph.has_edge(a, b) for a, b in zip(keys, keys[1:]))
     assert non_edges > 0
 
 
@@ -267,8 +287,8 @@ def test_ar_dance_valid(bundle, music):
                       context=16)
     torch.manual_seed(0)
     model = bl.CodeAR(cfg).eval()
-    a = bl.ar_dance(music, model, tok, seed=0)
-    b = bl.ar_dance(music, model, tok, seed=0)
+    a = bl.ar_dance(music, model, tok, seed=0, clean_feet=False)
+    b = bl.ar_dance(music, model, tok, seed=0, clean_feet=False)
     _valid(a, music)
     np.testing.assert_array_equal(a.joints, b.joints)
     assert a.key_frames is None

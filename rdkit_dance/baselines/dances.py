@@ -13,7 +13,8 @@
 All three return :class:`~rdkit_dance.motion.Dance` s like :func:`rdkit_dance.pipeline.generate`
 and are built from its very stages: :func:`~rdkit_dance.pipeline.music_key_frames` (music ->
 beats -> key frames, with generate's check), the tokenizer's own decoding,
-:func:`~rdkit_dance.pipeline.finish_joints` (rigid bones, feet on the floor) and
+:func:`~rdkit_dance.pipeline.finish_joints` (rigid bones, feet on the floor, planted feet
+locked) and
 :func:`~rdkit_dance.pipeline.dance_from_codes`; so the only difference between rows of a table
 is the idea removed. Deterministic by seed.
 """
@@ -99,7 +100,8 @@ def interpolate_poses(key_frames: Sequence[int], poses: np.ndarray, n_frames: in
 
 def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None, seed: int = 0,
                        temperature: float = 1.0, no_repeat: bool = True,
-                       max_duration: float | None = None, rigid: bool = True) -> Dance:
+                       max_duration: float | None = None, rigid: bool = True,
+                       clean_feet: bool = True) -> Dance:
     """Baseline (a): graph walk on the music's beats, linear interpolation, no network.
 
     The walk is :func:`rdkit_dance.graph.walk` with the same arguments :func:`generate` uses;
@@ -116,7 +118,7 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
         Only its tokenizer and graph are used.
     genre : str, optional
         Restrict the walk to this genre's key motions.
-    seed, temperature, no_repeat, rigid
+    seed, temperature, no_repeat, rigid, clean_feet
         As in :func:`rdkit_dance.pipeline.generate`.
 
     Returns
@@ -137,7 +139,8 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
     poses = np.stack([cache[n] for n in path.nodes])
     rel = interpolate_poses(frames, poses, n_frames)
     rel[:, :, [0, 2]] -= rel[:, :1, [0, 2]]    # root at x = z = 0 (it is, up to rounding)
-    return _baseline_dance(finish_joints(rel, rigid), m, frames, genre, seed, "graph_linear",
+    return _baseline_dance(finish_joints(rel, rigid, clean_feet), m, frames, genre, seed,
+                           "graph_linear",
                            key_motions=[list(n) for n in path.nodes])
 
 
@@ -145,7 +148,8 @@ def graph_linear_dance(music: Any, bundle: Any = None, genre: str | None = None,
 
 def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, seed: int = 0,
                       interp_temperature: float = 0.0, no_repeat: bool = True,
-                      max_duration: float | None = None, rigid: bool = True) -> Dance:
+                      max_duration: float | None = None, rigid: bool = True,
+                      clean_feet: bool = True) -> Dance:
     """Baseline (b): key motions drawn uniformly from the graph's nodes (no transitions),
     then :func:`generate` with every beat pinned to them (the same interpolators, decoder
     and post-processing).
@@ -162,8 +166,8 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
         0 = greedy interpolation (the paper's eq. 4), as in :func:`generate`.
     no_repeat : bool
         No key motion on two consecutive beats (as the walk's default).
-    rigid : bool
-        Rigid SMPL-24 bones after decoding, as :func:`generate`.
+    rigid, clean_feet : bool
+        Rigid SMPL-24 bones and locked planted feet after decoding, as :func:`generate`.
 
     Returns
     -------
@@ -183,7 +187,8 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
     keys = [nodes[i] for i in idx]
     # Every beat pinned: generate's walk has nothing left to choose, the rest is generate's.
     d = generate(m, genre=genre, seed=seed, pinned=dict(enumerate(keys)), bundle=bundle,
-                 no_repeat=no_repeat, interp_temperature=interp_temperature, rigid=rigid)
+                 no_repeat=no_repeat, interp_temperature=interp_temperature, rigid=rigid,
+                 clean_feet=clean_feet)
     return d.replace(name=f"{Path(m.path).stem if m.path else 'generated'}_random_keys",
                      meta={"baseline": "random_keys", "tempo": float(m.tempo),
                            "key_motions": [list(k) for k in keys]})
@@ -195,7 +200,8 @@ def random_keys_dance(music: Any, bundle: Any = None, genre: str | None = None, 
 
 def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, seed: int = 0,
              temperature: float = 1.0, top_k: int | None = None,
-             max_duration: float | None = None, rigid: bool = True) -> Dance:
+             max_duration: float | None = None, rigid: bool = True,
+             clean_feet: bool = True) -> Dance:
     """Baseline (c): the AR transformer's codes for a whole song, decoded.
 
     Parameters
@@ -207,8 +213,8 @@ def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, s
         The tokenizer the model was trained on.
     genre, seed, temperature, top_k
         See :func:`sample_ar_codes`.
-    rigid : bool
-        Rigid SMPL-24 bones after decoding, as :func:`generate`.
+    rigid, clean_feet : bool
+        Rigid SMPL-24 bones and locked planted feet after decoding, as :func:`generate`.
 
     Returns
     -------
@@ -238,6 +244,6 @@ def ar_dance(music: Any, model: Any, tokenizer: Any, genre: str | None = None, s
                                   temperature=temperature, top_k=top_k)
     # The tokenizer's chunked decoding from a root at the origin: generate's stage 4.
     joints = tokenizer.decode_chunked(top, bottom, start=np.zeros(3), n_frames=n_frames)
-    return _baseline_dance(finish_joints(joints, rigid), m, None, genre, seed,
+    return _baseline_dance(finish_joints(joints, rigid, clean_feet), m, None, genre, seed,
                            "autoregressive", top, bottom, temperature=float(temperature),
                            top_k=top_k)
