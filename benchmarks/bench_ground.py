@@ -98,7 +98,7 @@ def procedural(args, bundle, corpus) -> tuple[dict, list]:
                 checked = True
             raw.setdefault(genre, []).append(stats(d.joints, m.beat_frames))
             clean.setdefault(genre, []).append(stats(c, m.beat_frames))
-            dances.append((d.joints, m.beat_frames, d.key_frames, genre))
+            dances.append((d.joints, m.beat_frames, d.key_frames, genre, "procedural"))
     res["generated raw"] = table("Generated for the test music, raw (clean_feet=False)", raw)
     res["generated clean"] = table("Generated for the test music, cleaned (default)", clean)
     return res, dances
@@ -122,7 +122,7 @@ def real_music(args, bundle, genres) -> tuple[dict, list]:
             c = clean_feet(d.joints)
             raw.setdefault(genre, []).append(stats(d.joints, m.beat_frames))
             clean.setdefault(genre, []).append(stats(c, m.beat_frames))
-            dances.append((d.joints, m.beat_frames, d.key_frames, genre))
+            dances.append((d.joints, m.beat_frames, d.key_frames, genre, "real"))
     print(f"\nReal music: {len(files)} recordings in {args.real}, first {args.real_seconds:g} s; "
           f"{len(refused)} refused by the beat tracker")
     for r in refused:
@@ -191,7 +191,7 @@ def diagnose(bundle, corpus, dances) -> None:
     print("  (b) generated dances: mean offset of each key frame's motion beat by the key "
           "frame's place in its 4-frame bottom code (house, waltz: no holds)")
     by_phase: dict[int, list] = {}
-    for j, _, key_frames, genre in dances:
+    for j, _, key_frames, genre, _ in dances:
         if genre in ("house", "waltz"):
             o = beat_offsets(j, key_frames)
             for k, x in zip(key_frames, o):
@@ -202,21 +202,22 @@ def diagnose(bundle, corpus, dances) -> None:
 
 
 def sweep(dances, train: dict) -> None:
-    """The lock's trade-off: slide left (worst genre's ratio to its training data) against
-    how much the legs move and how hard they accelerate."""
+    """The lock's trade-off: slide left (the worst group's ratio to its genre's training
+    data; groups are genre x procedural/real music) against how much the legs move and how
+    hard they accelerate."""
     def acc(j):
         return np.linalg.norm(np.diff(j[:, LEGS], 2, axis=0), axis=-1)
 
-    grounded = [(ground_feet(j), genre) for j, _, _, genre in dances]
+    grounded = [(ground_feet(j), genre, source) for j, _, _, genre, source in dances]
     print("\nSweep of the lock settings on all generated dances (after ground_feet); ratios "
-          "to the training data, worst genre:")
+          "to the training data, worst group:")
     print(f"  {'speed':>5s} {'blend':>5s} {'min_fr':>6s} {'height':>6s} | {'contact':>7s} "
           f"{'PFC':>6s} {'worst contact x':>15s} {'worst PFC x':>11s} | {'legs moved cm':>13s} "
           f"{'leg acc p99.9 x':>15s} {'max x':>6s}")
     for sp, bl, mf, h in itertools.product((0.5, 0.75, 1.0, 1.25, 1.5), (4, 8), (3, 6),
                                            (0.03, 0.05)):
         r, per_genre = [], {}
-        for j, genre in grounded:
+        for j, genre, source in grounded:
             o = lock_feet(j, contacts=foot_contacts(j, speed=sp, height=h, min_frames=mf),
                           blend=bl)
             s = ground_stats(o)
@@ -224,10 +225,10 @@ def sweep(dances, train: dict) -> None:
             r.append((s["contact_speed"], s["pfc"],
                       100 * np.linalg.norm(o[:, LEGS] - j[:, LEGS], axis=-1).mean(),
                       np.percentile(a1, 99.9) / np.percentile(a0, 99.9), a1.max() / a0.max()))
-            per_genre.setdefault(genre, []).append((s["contact_speed"], s["pfc"]))
+            per_genre.setdefault((genre, source), []).append((s["contact_speed"], s["pfc"]))
         worst = np.max([np.mean(v, axis=0) / [train[f"train {g}"]["contact_speed"],
                                                 train[f"train {g}"]["pfc"]]
-                        for g, v in per_genre.items()], axis=0)
+                        for (g, _), v in per_genre.items()], axis=0)
         m = np.mean(r, axis=0)
         print(f"  {sp:5.2f} {bl:5d} {mf:6d} {h:6.2f} | {m[0]:7.3f} {m[1]:6.3f} {worst[0]:15.2f} "
               f"{worst[1]:11.2f} | {m[2]:13.2f} {m[3]:15.2f} {m[4]:6.2f}")

@@ -44,15 +44,18 @@ __all__ = ["foot_heights", "foot_speeds", "foot_contacts", "ground_feet", "lock_
 #: dances keep the lower foot within 3 cm on 100 % of frames.
 FOOT_HEIGHT = 0.03
 #: ... and slower than this horizontally (m/s). A planted foot of the training dances moves
-#: at 0.1-0.3 m/s (pivots, weight shifts); a decoder's planted foot slides at up to ~1 m/s,
-#: while a swinging foot moves at 1.5-4 m/s. 1.0 was chosen on generated dances
-#: (docs/motion-cleanup.md): lower thresholds leave slides unlocked, higher ones lock the
-#: start of swings and bend the legs more for little further gain.
-FOOT_SPEED = 1.0
-#: Shortest contact kept, frames (shorter gaps between contacts are closed too).
+#: at 0.1-0.3 m/s (pivots, weight shifts, waltz glides); a decoder's planted foot slides at
+#: up to ~1.3 m/s, a swinging foot moves at 1.5-4 m/s. Chosen with FOOT_BLEND and
+#: FOOT_MIN_FRAMES by the sweep in docs/motion-cleanup.md: at 1.0 the generated waltzes keep
+#: 1.27x their training data's PFC (their planted feet slide at 1.0-1.25 m/s); at 1.25 every
+#: group is under 0.6x, for 0.7 cm more leg movement; 1.5 makes the legs accelerate harder.
+FOOT_SPEED = 1.25
+#: Shortest contact kept, frames (shorter gaps between contacts are closed first). With 3,
+#: contacts flicker on and off and the worst group's PFC is 1.7x its data's (0.55x with 6).
 FOOT_MIN_FRAMES = 6
-#: Frames over which a lock fades in and out.
-FOOT_BLEND = 4
+#: Frames over which a lock fades in and out. 8 rather than 4: the same slide removed with
+#: the legs' 99.9th-percentile acceleration 1.2x the decoder's instead of 1.6x.
+FOOT_BLEND = 8
 
 _SIDES = ("l", "r")
 _LEG = {s: (JOINT_INDEX[f"{s}hip"], JOINT_INDEX[f"{s}knee"], JOINT_INDEX[f"{s}ankle"],
