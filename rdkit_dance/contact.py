@@ -327,6 +327,10 @@ def lock_feet(joints: Any, fps: float = FPS, contacts: np.ndarray | None = None,
         target = j[moved, ankle] + corr[moved, :3]
         fd = foot[moved] + corr[moved, 3:]
         fd *= foot_len[moved] / np.maximum(np.linalg.norm(fd, axis=-1, keepdims=True), 1e-9)
+        # The held direction or a fading correction may tip the toes or heel under the
+        # floor: lift the target so the sole stays on or above it.
+        sole = np.minimum(target[:, 1] - _ANKLE_H, target[:, 1] + fd[:, 1])
+        target[:, 1] += np.maximum(0.0, -sole)
         # Where the lock shortens a leg the decoder had nearly straight, its bend plane is
         # ill-defined (the knee within millimetres of the hip-ankle line): pull the knee
         # forwards by up to 2 cm, in proportion to the shortening, so it bends the way knees
@@ -351,8 +355,8 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     ``max_float`` metres; where both feet are higher than that (a jump) the correction is
     interpolated between the jump's take-off and landing (the height minima either side),
     so the jump keeps its shape and height. The
-    correction is smoothed by a Gaussian of ``sigma`` frames, then no joint is left below
-    y = 0. Whole frames move up or down: bone lengths do not change.
+    correction is smoothed by a Gaussian of ``sigma`` frames, then no joint and no sole is
+    left below y = 0. Whole frames move up or down: bone lengths do not change.
 
     Parameters
     ----------
@@ -395,8 +399,9 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     if sigma > 0 and len(c) > 1:
         c = gaussian_filter1d(c, sigma, mode="nearest")
     j[..., 1] -= c[:, None]
-    low = foot_heights(j).min(axis=1)
-    j[..., 1] -= np.minimum(low, 0.0)[:, None]   # nothing under the floor
+    # Nothing under the floor: not a sole, nor a hand or knee lower than the feet.
+    low = np.minimum(foot_heights(j).min(axis=1), j[..., 1].min(axis=1))
+    j[..., 1] -= np.minimum(low, 0.0)[:, None]
     return j.astype(np.float32)
 
 

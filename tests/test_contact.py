@@ -83,8 +83,9 @@ def test_foot_cleanup_lowers_contact_speed_of_a_sliding_walk():
     c = foot_contacts(j)
     v = foot_speeds(out)
     assert np.median(v[c]) < 0.05
-    # The swing is kept: the swinging foot still lifts off the floor.
+    # The swing is kept: the swinging foot still lifts off the floor; nothing goes under it.
     assert foot_heights(out).max() > 0.05
+    assert out[..., 1].min() >= -1e-6 and foot_heights(out).min() >= -1e-6
 
 
 def test_lock_keeps_every_bone_length_and_moves_only_legs():
@@ -176,6 +177,7 @@ def test_ground_feet_removes_float_and_keeps_a_jump():
     j[..., 1] += (drift + jump)[:, None]
     out = ground_feet(j)
     h = foot_heights(out).min(axis=1)
+    assert out[..., 1].min() >= -1e-6
     ground = (t < 70) | (t >= 120)
     assert np.abs(h[ground]).max() < 0.005
     assert h.min() >= -1e-6
@@ -324,6 +326,7 @@ def test_generate_cleans_feet_by_default_and_the_flag_turns_it_off():
     np.testing.assert_array_equal(clean.joints, clean_feet(raw.joints))
     assert ground_stats(clean.joints)["contact_speed"] < ground_stats(raw.joints)["contact_speed"]
     np.testing.assert_allclose(bone_lengths(clean.joints), bone_lengths(raw.joints), atol=1e-5)
+    assert clean.joints[..., 1].min() >= -1e-6 and foot_heights(clean.joints).min() >= -1e-6
     # finish_joints is the one step generate() and the baselines share.
     j = raw.joints
     np.testing.assert_array_equal(finish_joints(j, rigid=False, feet=True),
