@@ -69,8 +69,9 @@ MAX_JSON_BYTES = 64 << 20
 #: our manifests 6).
 MAX_DEPTH = 200
 #: Most objects a pickle may build (opcodes plus the elements of containers made by calls):
-#: AIST++ motion files build about 100; 2 M empty sets would be about 430 MB.
-MAX_PICKLE_ITEMS = 2_000_000
+#: AIST++ motion files build about 100 (a 1-minute motion as Python lists of floats, 260 k);
+#: 1 M empty sets, the worst a 1 MB pickle can make, peak at 400 MB.
+MAX_PICKLE_ITEMS = 1_000_000
 
 _NAMES = ("MAX_FRAMES", "MAX_JOINTS", "MAX_FRAME_JOINTS", "MIN_FPS", "MAX_FPS",
           "MAX_FILE_BYTES", "MAX_UNPACKED_BYTES", "MAX_JSON_BYTES", "MAX_DEPTH",

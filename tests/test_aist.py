@@ -348,7 +348,7 @@ class _Reduce:
 
 BOMBS = [
     ("list(range(5e7))", lambda: _Reduce(list, (range(50_000_000),)),
-     r"refusing list\(\): 50,000,0\d\d elements built is more than the limit of 2,000,000"),
+     r"refusing list\(\): 50,000,0\d\d elements built is more than the limit of 1,000,000"),
     ("bytes(1e10)", lambda: _Reduce(bytes, (10 ** 10,)), r"refusing bytes\(\): "),
     ("bytearray(1e10)", lambda: _Reduce(bytearray, (10 ** 10,)), r"refusing bytearray\(\): "),
     ("tuple(range(1e18))", lambda: _Reduce(tuple, (range(10 ** 18),)), r"refusing tuple\(\): "),

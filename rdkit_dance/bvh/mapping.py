@@ -13,7 +13,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import FormatError
-from ..motion import Dance, MotionError, check_plausible, validate_joints
+from ..motion import Dance, MotionError, check_plausible, resample_length, validate_joints
 from ..skeleton import (JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, REST_POSITIONS, axis_angle_to_matrix,
                         complete_smpl24)
 from .parse import BvhData, bvh_forward_kinematics, parse_bvh
@@ -287,6 +287,11 @@ def read_bvh(path: str | Path, fps: float | None = None, scale: Any = "auto",
     """
     path = Path(path)
     bvh = parse_bvh(path)
+    if fps:
+        try:  # the resampled length is bounded before the forward kinematics, too
+            resample_length(bvh.n_frames, bvh.fps, fps)
+        except MotionError as exc:
+            raise FormatError(f"{path}: {exc}") from None
     pos, _ = bvh_forward_kinematics(bvh, rotations=False)
     meta: dict[str, Any] = {"source": "bvh", "file": str(path), "source_fps": bvh.fps,
                             "source_frames": bvh.n_frames,
