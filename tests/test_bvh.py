@@ -12,7 +12,6 @@ from rdkit_dance import Dance, FormatError, load_dance
 from rdkit_dance.bvh import (bvh_forward_kinematics, euler_to_matrix, figure_size,
                              matrix_to_euler, parse_bvh, positions_to_rotations, read_bvh,
                              write_bvh)
-from rdkit_dance.bvh.write import _fit_offsets
 from rdkit_dance.skeleton import (JOINT_NAMES, PARENTS, axis_angle_to_matrix, bone_lengths,
                                   forward_kinematics, matrix_to_axis_angle)
 
@@ -159,7 +158,8 @@ def test_round_trip_with_varying_bone_lengths(tmp_path):
     path = write_bvh(Dance(noisy, fps=60), tmp_path / "n.bvh")
     back = read_bvh(path).joints
     P = noisy.astype(np.float64)
-    off = _fit_offsets(P)
+    written = parse_bvh(path)  # the rest offsets the writer chose, as written (6 decimals)
+    off = np.stack([written.offsets[written.names.index(n)] for n in JOINT_NAMES])
     _, local = positions_to_rotations(P, off)
     fk = forward_kinematics(matrix_to_axis_angle(local), P[:, 0], offsets=off,
                             root_rest=np.zeros(3))
