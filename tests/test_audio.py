@@ -1,9 +1,11 @@
 """Music loading and beat tracking: formats, rates, known beats, bad input, long audio, CLI."""
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,10 +13,18 @@ import pytest
 sf = pytest.importorskip("soundfile")
 
 from rdkit_dance.audio import (AudioError, BeatConfig, Music, OnsetStream,  # noqa: E402
-                               beat_f_measure, beat_frames, beat_track, load_audio,
-                               load_music, onset_envelope, pulse_clarity, stream_audio)
+                               add_beat_options, beat_clarity, beat_f_measure, beat_frames,
+                               beat_options_from_args, beat_track, click_track, load_audio,
+                               load_music, onset_envelope, pulse_clarity, resolve_music_path,
+                               stream_audio, tempo_curve)
 from rdkit_dance.audio.io import ffmpeg_exe  # noqa: E402
-from rdkit_dance.synth_music import STYLES, synth_music, write_audio  # noqa: E402
+from rdkit_dance.synth_music import STYLES, synth_music, vary_tempo, write_audio  # noqa: E402
+
+REAL_MUSIC = Path("/work/shared/data/real/music")
+for _p in Path(__file__).resolve().parents:          # ../shared beside the checkout
+    if (_p / "shared/data/real/music").is_dir():
+        REAL_MUSIC = _p / "shared/data/real/music"
+        break
 
 SR = 22050
 
@@ -156,8 +166,7 @@ def test_local_tempo_follows_a_tempo_change():
     b = synth_music("popping", 140, n_beats=56, seed=2)
     y = np.concatenate([a.y, b.y])
     ref = np.concatenate([a.beat_times, b.beat_times + a.duration])
-    cfg = BeatConfig(local_tempo_after=30.0, tempo_block=12.0)
-    _, beats = beat_track(y, SR, config=cfg)
+    _, beats = beat_track(y, SR)
     assert beat_f_measure(ref, beats).f_measure >= 0.9
     assert 60 / np.mean(np.diff(beats[beats < a.duration - 1])) == pytest.approx(100, abs=1)
     assert 60 / np.mean(np.diff(beats[beats > a.duration + 6])) == pytest.approx(140, abs=1.4)
@@ -194,6 +203,81 @@ def test_pulse_clarity_separates_beats_from_noise(track):
     assert pulse_clarity(env, period) > 0.4
     noise = np.random.default_rng(0).standard_normal(10 * SR).astype(np.float32) * 0.3
     assert pulse_clarity(onset_envelope(noise, SR)[0], period) < 0.1
+
+
+def test_beat_clarity_separates_pulse_from_noise(track):
+    env, _ = onset_envelope(track.y, SR)
+    assert beat_clarity(env, SR) > 4.0
+    rng = np.random.default_rng(3)
+    for noise in (0.3 * rng.standard_normal(10 * SR), np.cumsum(rng.standard_normal(20 * SR))):
+        e, _ = onset_envelope((noise / np.abs(noise).max() * 0.5).astype(np.float32), SR)
+        assert beat_clarity(e, SR) < BeatConfig().min_clarity
+    assert beat_clarity(env, SR) == beat_clarity(env, SR)          # fixed seed, same value
+
+
+# ----------------------------------------------------------------------------- real music
+
+@pytest.mark.parametrize("tempo", [80.0, 84.0, 90.0, 96.0, 100.0])
+def test_triple_metre_keeps_the_quarter_note_beat(tempo):
+    # A slow waltz whose brushes play every 8th note: the 8ths are as busy as the beats, so
+    # a tracker without a sense of metre claps them (double time; the tracker before this
+    # one did at 80-84 BPM). The bass on 1 and the chords on 2 and 3 are what a listener
+    # claps.
+    tr = synth_music("slow_waltz", tempo, duration=24.0, seed=int(tempo))
+    assert tr.meter == 3
+    found, beats = beat_track(tr.y, tr.sr)
+    assert abs(found / tempo - 1) < 0.03
+    assert beat_f_measure(tr.beat_times, beats).f_measure >= 0.95
+
+
+@pytest.mark.parametrize("style, tempo", [("waltz", 90.0), ("house", 120.0), ("popping", 96.0)])
+def test_expressive_tempo_is_followed(style, tempo):
+    # The tempo swings +-15 % every 12 s (rubato): one fixed tempo drifts off the beats by
+    # half a beat within a few seconds; the tempo path follows.
+    tr = vary_tempo(synth_music(style, tempo, duration=36.0, seed=1), depth=0.15, cycle=12.0)
+    true_local = 60.0 / np.diff(tr.beat_times)
+    assert true_local.max() / true_local.min() > 1.3              # it really does drift
+    found, beats = beat_track(tr.y, tr.sr)
+    assert abs(found / tempo - 1) < 0.1
+    assert beat_f_measure(tr.beat_times, beats).f_measure >= 0.95
+    # The tempo curve rises and falls with the true local tempo.
+    env, times = onset_envelope(tr.y, SR)
+    curve = tempo_curve(env, SR)
+    mid = 0.5 * (tr.beat_times[1:] + tr.beat_times[:-1])
+    inside = (mid > 4) & (mid < tr.duration - 4)
+    est = curve.at(mid[inside] - times[0])
+    assert np.corrcoef(est, true_local[inside])[0, 1] > 0.8
+    assert np.median(np.abs(est / true_local[inside] - 1)) < 0.05
+
+
+def test_tempo_range_picks_the_metrical_level():
+    tr = synth_music("house", 120, duration=16.0, seed=3)
+    half, beats = beat_track(tr.y, SR, BeatConfig(tempo_range=(50, 70)))
+    assert abs(half / 60 - 1) < 0.03
+    assert beat_f_measure(tr.beat_times[::2], beats).f_measure >= 0.9 or \
+        beat_f_measure(tr.beat_times[1::2], beats).f_measure >= 0.9
+    with pytest.raises(AudioError, match="tempo_range must be LO < HI"):
+        BeatConfig(tempo_range=(120, 60))
+    with pytest.raises(AudioError, match="tempo_range must be two numbers"):
+        BeatConfig(tempo_range="fast")
+    with pytest.raises(AudioError, match="BeatConfig.tempo_window must be a positive"):
+        BeatConfig(tempo_window=0)
+
+
+@pytest.mark.skipif(not REAL_MUSIC.is_dir(), reason="shared real recordings not here")
+def test_real_recordings_get_beats():
+    # Recordings nobody here made (librosa's example tracks, see their README): none is
+    # refused, and the steady ones agree with librosa's own tracker.
+    files = sorted(REAL_MUSIC.glob("*.ogg"))
+    assert files
+    for f in files:
+        m = load_music(f, keep_audio=0)
+        assert m.n_beats >= 4 and 40 <= m.tempo <= 240, f.name
+        d = np.diff(m.beat_times)
+        assert np.all(d > 0.2)
+    vibe = next(f for f in files if "Vibe_Ace" in f.name)
+    m = load_music(vibe, keep_audio=0)
+    assert abs(m.tempo / 129.2 - 1) < 0.03          # librosa.beat.beat_track: 129.2 BPM
 
 
 # ----------------------------------------------------------------------------- Music
@@ -235,6 +319,10 @@ def bad(tmp_path_factory):
     sf.write(d / "quiet.wav", np.full(10 * SR, 1e-5, np.float32), SR, subtype="FLOAT")
     rng = np.random.default_rng(0)
     sf.write(d / "noise.wav", 0.3 * rng.standard_normal(10 * SR), SR)
+    from scipy.signal import lfilter               # pink noise (Kellet's 1/f filter), 20 s
+    pink = lfilter([0.049922035, -0.095993537, 0.050612699, -0.004408786],
+                   [1, -2.494956002, 2.017265875, -0.522189400], rng.standard_normal(20 * SR))
+    sf.write(d / "pink.wav", 3 * pink, SR)
     t = np.arange(10 * SR) / SR
     sf.write(d / "tone.wav", 0.5 * np.sin(2 * np.pi * 440 * t), SR)
     synth_music("house", 120, duration=1.0).write(d / "one_second.wav")
@@ -258,17 +346,20 @@ def test_bad_files(bad, name, message):
     assert message in str(exc.value)
 
 
-@pytest.mark.parametrize("name, message", [
-    ("silence.wav", "silence.wav: no beat detected (silence: every sample is zero); pass "
-                    "allow_no_beats=True to get an empty beat list instead"),
-    ("quiet.wav", "quiet.wav: no beat detected (silence: peak level -100 dBFS)"),
-    ("noise.wav", "noise.wav: no beat detected (no regular pulse: clarity 0.0"),
-    ("tone.wav", "tone.wav: no beat detected (onsets too weak: 0.0"),
+@pytest.mark.parametrize("name, message, option", [
+    ("silence.wav", "silence.wav: no beat detected (silence: every sample is zero); to go on "
+                    "without beats pass --allow-no-beats", "--allow-no-beats"),
+    ("quiet.wav", "quiet.wav: no beat detected (silence: peak level -100 dBFS)",
+     "--allow-no-beats"),
+    ("noise.wav", "noise.wav: no beat detected (no regular pulse: clarity 0.", "--min-clarity"),
+    ("pink.wav", "pink.wav: no beat detected (no regular pulse: clarity ", "--tempo-range"),
+    ("tone.wav", "tone.wav: no beat detected (", "--allow-no-beats"),
 ])
-def test_no_beat(bad, name, message):
+def test_no_beat(bad, name, message, option):
     with pytest.raises(AudioError) as exc:
         load_music(bad / name)
     assert message in str(exc.value)
+    assert option in str(exc.value)          # a real command-line option, named
     m = load_music(bad / name, allow_no_beats=True)
     assert m.tempo == 0.0 and m.n_beats == 0 and m.beat_frames.dtype == np.int64
 
@@ -308,6 +399,70 @@ def test_cli_beats_json(files, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("# ") and "BPM" in lines[0]
     assert [float(x.split()[0]) for x in lines[2:]] == pytest.approx(m.beat_times, abs=1e-3)
+
+
+def test_cli_beat_options(bad, files, tmp_path, capsys):
+    from rdkit_dance.cli import main
+    assert main(["beats", str(bad / "noise.wav")]) == 2
+    err = capsys.readouterr().err
+    assert "no beat detected" in err and "--min-clarity" in err and "--allow-no-beats" in err
+    assert main(["beats", str(bad / "noise.wav"), "--allow-no-beats", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["beat_times"] == []
+    assert main(["beats", str(files[".wav"]), "--tempo-range", "50", "70", "--json"]) == 0
+    assert abs(json.loads(capsys.readouterr().out)["tempo"] / 60 - 1) < 0.03
+    assert main(["beats", str(files[".wav"]), "--tempo-range", "140", "60"]) == 2
+    assert "tempo_range must be LO < HI" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["beats", str(files[".wav"]), "--tempo-range", "fast", "60"])
+    capsys.readouterr()
+    # --min-clarity 0 lets pulseless audio through (its "beats" are then arbitrary).
+    assert main(["beats", str(bad / "noise.wav"), "--min-clarity", "0", "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["beat_times"]) > 2
+    click = tmp_path / "clicks.wav"
+    assert main(["beats", str(files[".wav"]), "--click", str(click)]) == 0
+    y, sr = sf.read(click)
+    assert sr == 44100 and abs(len(y) / sr - 10.0) < 0.01
+
+
+def test_beat_options_for_other_commands():
+    p = argparse.ArgumentParser()
+    add_beat_options(p)
+    opts = beat_options_from_args(p.parse_args([]))
+    assert opts == {"config": BeatConfig(), "allow_no_beats": False}
+    opts = beat_options_from_args(p.parse_args(["--tempo-range", "80", "100", "--min-clarity",
+                                                "1.1", "--allow-no-beats"]))
+    assert opts["config"].tempo_range == (80.0, 100.0) and opts["config"].min_clarity == 1.1
+    assert opts["allow_no_beats"] is True
+    assert beat_options_from_args(argparse.Namespace()) == {"config": BeatConfig(),
+                                                           "allow_no_beats": False}
+    with pytest.raises(SystemExit):
+        p.parse_args(["--min-clarity", "-1"])
+
+
+def test_resolve_music_path(tmp_path, monkeypatch):
+    (tmp_path / "dances").mkdir()
+    (tmp_path / "dances" / "song.ogg").write_bytes(b"x")
+    dance = tmp_path / "dances" / "d.npz"
+    assert resolve_music_path("song.ogg", dance) == tmp_path / "dances" / "song.ogg"
+    assert resolve_music_path("song.ogg", tmp_path / "dances") == tmp_path / "dances" / "song.ogg"
+    assert resolve_music_path(str(tmp_path / "dances" / "song.ogg"), "/elsewhere/x.npz") == \
+        tmp_path / "dances" / "song.ogg"
+    monkeypatch.chdir(tmp_path)                 # older files: relative to where it ran
+    assert resolve_music_path("dances/song.ogg", tmp_path / "other" / "d.npz") == \
+        Path("dances/song.ogg")
+    assert resolve_music_path(None, dance) is None and resolve_music_path("", dance) is None
+    assert resolve_music_path("gone.ogg", dance, must_exist=False) is None
+    with pytest.raises(AudioError, match=r"music 'gone.ogg' of .*d.npz: not found at .*"
+                                         r"dances/gone.ogg or gone.ogg"):
+        resolve_music_path("gone.ogg", dance)
+
+
+def test_click_track_marks_the_beats():
+    y = np.zeros(2 * SR, np.float32)
+    out = click_track(y, SR, [0.5, 1.5])
+    assert out.dtype == np.float32 and len(out) == len(y)
+    loud = np.flatnonzero(np.abs(out) > 0.1)
+    assert abs(loud[0] / SR - 0.5) < 0.002 and abs(loud[-1] / SR - 1.5) < 0.03
 
 
 def test_cli_bad_file_is_one_line(tmp_path, capsys):

@@ -1,9 +1,10 @@
 """Tempo and beats from the onset envelope, and how to score beats against true ones.
 
 - :func:`beat_track`: tempo and beat times of a mono signal; :func:`track_envelope` does the
-  work on an onset envelope (:mod:`rdkit_dance.audio.onset`), with the checks that refuse
-  silence and beatless sound.
-- :func:`pulse_clarity`: how regular the onsets are at a period.
+  work on an onset envelope (:mod:`rdkit_dance.audio.onset`): librosa's dynamic-programming
+  tracker following the local tempo path of :mod:`rdkit_dance.audio.tempo`, and the checks
+  that refuse silence and pulseless sound (their message names the options that change
+  that).
 - :func:`beat_frames`: beat times as 60 fps motion frames.
 - :func:`beat_f_measure`, :class:`BeatScore`: mir_eval-style F-measure.
 
@@ -20,12 +21,12 @@ import numpy as np
 from ..errors import AudioError
 from .onset import DEFAULT_CONFIG, BeatConfig, onset_envelope
 
-__all__ = ["beat_track", "track_envelope", "pulse_clarity", "beat_frames", "beat_f_measure",
-           "BeatScore", "MIN_DURATION", "SILENCE_PEAK"]
+__all__ = ["beat_track", "track_envelope", "beat_frames", "beat_f_measure", "BeatScore",
+           "no_beat_hint", "MIN_DURATION", "SILENCE_PEAK"]
 
 
 # Shortest clip accepted for beat tracking: two beats at 60 BPM. Below this there is no
-# tempo to speak of (and librosa's tempo estimate looks at 8 s windows anyway).
+# tempo to speak of.
 MIN_DURATION = 2.0
 
 # Audio whose peak is below this (about -80 dBFS) counts as silence.
@@ -34,145 +35,119 @@ SILENCE_PEAK = 1e-4
 
 # ----------------------------------------------------------------------------- beats
 
-def _tempo_blocks(env: np.ndarray, sr: int, cfg: BeatConfig, block: int
-                  ) -> tuple[float, list[float]]:
-    """Tempo (BPM) of the whole envelope and of each ``block`` frames: librosa's estimate on
-    mean tempograms, computed block by block so an hour of envelope never builds the full
-    (lags x frames) matrix (~850 MB at hop 256)."""
-    import librosa
-    hop = cfg.hop_length
-    win = int(librosa.time_to_frames(8.0, sr=sr, hop_length=hop))   # librosa's ac_size
-    prior = None
-    if cfg.tempo_range is not None:
-        import scipy.stats
-        lo_bpm, hi_bpm = cfg.tempo_range
-        prior = scipy.stats.uniform(lo_bpm, hi_bpm - lo_bpm)
-
-    def estimate(mean_tg: np.ndarray) -> float:
-        return float(librosa.feature.tempo(tg=mean_tg[:, None], sr=sr, hop_length=hop,
-                                           start_bpm=cfg.start_bpm, std_bpm=cfg.std_bpm,
-                                           prior=prior)[0])
-
-    total = np.zeros(win, np.float64)
-    local = []
-    for i in range(0, len(env), block):
-        # Each block carries half a window either side so every column sees its full
-        # centred window, as on the whole envelope.
-        lo, hi = max(0, i - win // 2), min(len(env), i + block + win // 2)
-        tg = librosa.feature.tempogram(onset_envelope=env[lo:hi], sr=sr, hop_length=hop,
-                                       win_length=win)
-        a, b = i - lo, i - lo + min(block, len(env) - i)
-        part = tg[:, a:b].sum(axis=1)
-        total += part
-        local.append(part / max(b - a, 1))
-    glob = estimate(total / max(len(env), 1))
-    return glob, [estimate(t) for t in local] if len(local) > 1 else [glob]
+def no_beat_hint(silence: bool = False) -> str:
+    """What the "no beat detected" message suggests, naming the command-line options
+    (:func:`rdkit_dance.audio.add_beat_options`) and their Python spellings."""
+    if silence:
+        return ("to go on without beats pass --allow-no-beats (Python: "
+                "allow_no_beats=True)")
+    return ("if you hear a beat, pass --min-clarity 1.0 or --tempo-range LO HI around its "
+            "tempo; --allow-no-beats goes on without beats (Python: "
+            "BeatConfig(min_clarity=..., tempo_range=(lo, hi)), allow_no_beats=True)")
 
 
-def pulse_clarity(env: np.ndarray, period: float) -> float:
-    """How regular the onsets are at a given period: the autocorrelation of the onset
-    envelope, with its 1 s moving average removed, at ``period`` frames (best of the three
-    nearest whole lags), divided by its value at lag 0.
+def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
+                   config: BeatConfig = DEFAULT_CONFIG, name: str = "audio",
+                   duration: float | None = None, peak: float = 1.0,
+                   allow_no_beats: bool = False) -> tuple[float, np.ndarray]:
+    """Tempo and beat times from an onset envelope, with the checks that refuse silence
+    and pulseless sound.
+
+    The tempo path (:func:`rdkit_dance.audio.tempo.tempo_curve`) gives a tempo per frame;
+    librosa's dynamic-programming tracker places beats on strong onsets that keep to it.
 
     Parameters
     ----------
     env : np.ndarray [shape=(m,)]
-        Onset envelope (about 86 values per second).
-    period : float
-        Beat period, envelope frames.
+        Onset envelope (:func:`rdkit_dance.audio.onset_envelope`).
+    times : np.ndarray [shape=(m,)]
+        Its times, seconds.
+    sr : int
+        Sample rate it was computed at, Hz.
+    config : BeatConfig
+        Tempo, tracker and check settings.
+    name : str
+        What to call the audio in messages.
+    duration : float, optional
+        Length of the audio, seconds (default: from ``times``).
+    peak : float
+        Largest absolute sample (silence check).
+    allow_no_beats : bool
+        Return ``(0.0, [])`` instead of raising when there is no beat.
 
     Returns
     -------
-    float
-        About 0 for noise, steady tones or random clicks (< 0.1 on our test signals),
-        0.5-0.7 for the procedural tracks.
+    tempo : float
+        BPM: 60 over the mean beat interval (intervals within 10 % of the median).
+    beat_times : np.ndarray [shape=(K,), float64]
+        Seconds.
+
+    Raises
+    ------
+    AudioError
+        Shorter than :data:`MIN_DURATION`; silence, a sound that never changes, no regular
+        pulse (``beat_clarity < config.min_clarity``) or onsets too weak at the beats,
+        unless ``allow_no_beats``. The message names the options that change this.
     """
-    from scipy.ndimage import uniform_filter1d
-    e = np.asarray(env, np.float64)
-    k = int(round(period))
-    if len(e) < 2 * k + 2 or k < 1:
-        return 0.0
-    e = e - uniform_filter1d(e, size=max(3, 2 * k + 1), mode="nearest")
-    n = len(e)
-    spec = np.fft.rfft(e, 2 * n)
-    ac = np.fft.irfft(spec.real ** 2 + spec.imag ** 2, 2 * n)[: k + 2]
-    if ac[0] <= 0:
-        return 0.0
-    return float(ac[max(1, k - 1):k + 2].max() / ac[0])
-
-
-def track_envelope(env: np.ndarray, times: np.ndarray, sr: int, cfg: BeatConfig, name: str,
-           duration: float, peak: float, allow_no_beats: bool) -> tuple[float, np.ndarray]:
-    """Tempo and beat times from an onset envelope; the checks of :func:`beat_track`."""
     import librosa
 
-    def none(reason: str) -> tuple[float, np.ndarray]:
+    from .tempo import beat_clarity, tempo_curve
+    env = np.asarray(env, np.float32)
+    times = np.asarray(times, np.float64)
+    if duration is None:
+        duration = float(times[-1]) if len(times) else 0.0
+
+    def none(reason: str, silence: bool = False) -> tuple[float, np.ndarray]:
         if allow_no_beats:
             return 0.0, np.zeros(0)
-        raise AudioError(f"{name}: no beat detected ({reason}); pass allow_no_beats=True "
-                         f"to get an empty beat list instead")
+        raise AudioError(f"{name}: no beat detected ({reason}); {no_beat_hint(silence)}")
 
     if duration < MIN_DURATION:
         raise AudioError(f"{name}: clip is {duration:.2f} s long, shorter than two beats at "
                          f"60 BPM; beat tracking needs at least {MIN_DURATION:g} s")
     if peak == 0.0:
-        return none("silence: every sample is zero")
+        return none("silence: every sample is zero", silence=True)
     if peak < SILENCE_PEAK:
-        return none(f"silence: peak level {20 * np.log10(peak):.0f} dBFS")
+        return none(f"silence: peak level {20 * np.log10(peak):.0f} dBFS", silence=True)
     if float(np.std(env)) <= 1e-6:
-        return none("the sound never changes")
+        return none("the sound never changes", silence=True)
     # A single huge onset (sound starting at full level after the leading silence, a crash
     # after a pause) must not outweigh every beat: the tracker normalises by the standard
     # deviation and trims beats weaker than half the RMS, so one spike of 10x the rest left
     # a single beat on noisy audio. Clip at twice the 99th percentile; clean beats sit
     # below that.
-    env = np.minimum(env, 2.0 * float(np.percentile(env, 99)))
-    fps_env = sr / cfg.hop_length
-    local = duration > cfg.local_tempo_after
-    # Tempogram blocks of 30 s of frames: librosa's tempogram needs ~5x its (lags x frames)
-    # output in temporaries, ~35 MB for such a block at hop 256.
-    block = int(round(cfg.tempo_block * fps_env))
-    tempo, block_tempos = _tempo_blocks(env, sr, cfg, block)
+    curve = tempo_curve(env, sr, config)
+    env = np.minimum(env, np.float32(2.0 * float(np.percentile(env, 99))))
+    fps_env = sr / config.hop_length
     # Zeros either side (2 s) keep the tracker's edge effects off the music: without them
     # its local score is cut off at the ends and it pulled the last beat ~0.1 s early on
-    # short clips. Beats that land in the padding are dropped.
-    pad = int(round(2.0 * sr / cfg.hop_length))
+    # short clips. Beats that land in the padding are dropped. librosa's tracker takes a
+    # tempo per frame: the path's, held at its ends over the padding.
+    pad = int(round(2.0 * fps_env))
     padded = np.concatenate([np.zeros(pad, env.dtype), env, np.zeros(pad, env.dtype)])
-    if local:
-        # One tempo per block, each frame taking its block's (librosa's tracker accepts a
-        # tempo per frame).
-        bpm = np.pad(np.repeat(np.asarray(block_tempos), block)[: len(env)], pad, mode="edge")
+    bpm = np.pad(curve.at(np.arange(len(env)) / fps_env), pad, mode="edge")
     _, frames = librosa.beat.beat_track(onset_envelope=padded, sr=sr,
-                                        hop_length=cfg.hop_length,
-                                        bpm=bpm if local else float(tempo),
-                                        tightness=cfg.tightness, trim=True, units="frames")
+                                        hop_length=config.hop_length, bpm=bpm,
+                                        tightness=config.tightness, trim=True, units="frames")
     frames = np.asarray(frames, dtype=np.int64) - pad
     frames = frames[(frames >= 0) & (frames < len(env))]
     if len(frames) < 2:
         return none(f"the tracker found {len(frames)} beat in {duration:.2f} s")
     beats = times[frames]
-    # Report the tempo of the beats found: the tempogram grid is coarse (lags are whole
-    # frames: about 3 % steps near 160 BPM, where a beat is 32 frames at hop 256). Single
-    # intervals are whole frames too, so take the mean of the intervals within 10 % of the
+    # Report the tempo of the beats found. Single intervals are whole envelope frames
+    # (about 3 % steps near 160 BPM), so take the mean of the intervals within 10 % of the
     # median (skipping gaps and doubled beats), which averages the rounding out.
     d = np.diff(beats)
     med = float(np.median(d))
     tempo = float(60.0 / np.mean(d[np.abs(d - med) <= 0.1 * med]))
-    if local:
-        # Clarity per block at that block's beat interval; the median decides.
-        per = []
-        for i in range(0, len(env), block):
-            fb = frames[(frames >= i) & (frames < i + block)]
-            if len(fb) >= 4:
-                per.append(pulse_clarity(env[i:i + block], float(np.median(np.diff(fb)))))
-        clarity = float(np.median(per)) if per else 0.0
-    else:
-        clarity = pulse_clarity(env, 60.0 * fps_env / tempo)
-    if clarity < cfg.min_pulse:
-        return none(f"no regular pulse: clarity {clarity:.2f} < {cfg.min_pulse:g}")
+    clarity = beat_clarity(env, sr, config, curve=curve)
+    if clarity < config.min_clarity:
+        return none(f"no regular pulse: clarity {clarity:.2f} < {config.min_clarity:g}, "
+                    f"where 1 is the same sound shuffled")
     strength = float(np.median(env[frames]))
-    if strength < cfg.min_onset:
-        return none(f"onsets too weak: {strength:.2f} dB at the beats < {cfg.min_onset:g}")
+    if strength < config.min_onset:
+        return none(f"onsets too weak: {strength:.2f} dB at the beats < "
+                    f"{config.min_onset:g}")
     return tempo, beats
 
 
@@ -213,7 +188,8 @@ def beat_track(y: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG,
         raise AudioError(f"{name}: samples contain NaN or inf")
     env, times = onset_envelope(y, sr, config)
     peak = float(np.max(np.abs(y))) if len(y) else 0.0
-    return track_envelope(env, times, int(sr), config, name, len(y) / sr, peak, allow_no_beats)
+    return track_envelope(env, times, int(sr), config, name=name, duration=len(y) / sr,
+                          peak=peak, allow_no_beats=allow_no_beats)
 
 
 def beat_frames(beat_times: np.ndarray, fps: float = 60.0) -> np.ndarray:

@@ -4,6 +4,10 @@
 and the beats in seconds and in motion frames: what the pipeline needs from music (paper
 section 2: one key motion per beat).
 
+Also here: :func:`resolve_music_path` (where the music a dance file names is) and
+:func:`click_track` / :func:`write_click_track` (the music with a click on every beat, to
+check beats by ear).
+
 Not here: reading files (:mod:`rdkit_dance.audio.io`), the beat tracker
 (:mod:`rdkit_dance.audio.beats`).
 """
@@ -20,7 +24,7 @@ from .beats import beat_frames, track_envelope
 from .io import BLOCK_SECONDS, check_audio_file, resample, stream_audio
 from .onset import DEFAULT_CONFIG, BeatConfig, OnsetStream
 
-__all__ = ["Music", "load_music"]
+__all__ = ["Music", "load_music", "resolve_music_path", "click_track", "write_click_track"]
 
 
 @dataclass
@@ -179,7 +183,125 @@ def load_music(source: str | Path | np.ndarray | tuple, sr: int = 22050, fps: fl
     peak = st.peak
     env, times = st.finish()
     duration = n / sr
-    tempo, bt = track_envelope(env, times, sr, config, name, duration, peak, allow_no_beats)
+    tempo, bt = track_envelope(env, times, sr, config, name=name, duration=duration, peak=peak,
+                               allow_no_beats=allow_no_beats)
     return Music(path=str(path) if path is not None else None, y=y, sr=sr, duration=duration,
                  beat_times=bt, beat_frames=beat_frames(bt, fps), tempo=tempo,
                  onset_env=env, onset_times=times, fps=float(fps))
+
+
+# ----------------------------------------------------------------------------- paths, clicks
+
+def resolve_music_path(music: str | os.PathLike | None, relative_to: str | os.PathLike,
+                       must_exist: bool = True) -> Path | None:
+    """Where a dance's music is: a path stored in a dance file, resolved as a user expects.
+
+    A dance file's ``music`` field may be absolute, relative to the dance file's folder
+    (what corpus folders and ``generate`` write), or, in older files, relative to where the
+    command ran. They are tried in that order.
+
+    Parameters
+    ----------
+    music : str, PathLike or None
+        The stored path (``Dance.music``); ``None`` or ``""`` means no music.
+    relative_to : str or PathLike
+        The dance file, or the folder it is in.
+    must_exist : bool
+        Raise if the music is named but found nowhere; otherwise return ``None`` then.
+
+    Returns
+    -------
+    Path or None
+        The existing music file, or ``None`` (no music named, or not found and not
+        ``must_exist``).
+
+    Raises
+    ------
+    AudioError
+        If ``must_exist`` and no candidate exists; the message lists the places tried.
+    """
+    if music is None or str(music) == "":
+        return None
+    stored = Path(music)
+    base = Path(relative_to)
+    folder = base if base.is_dir() else base.parent
+    tried = [stored] if stored.is_absolute() else [folder / stored, stored]
+    for candidate in tried:
+        if candidate.is_file():
+            return candidate
+    if must_exist:
+        where = " or ".join(str(c) for c in tried)
+        raise AudioError(f"music {str(music)!r} of {base}: not found at {where}")
+    return None
+
+
+def click_track(y: np.ndarray, sr: int, beat_times: np.ndarray, level: float = 0.5
+                ) -> np.ndarray:
+    """The music with a click on every beat, for checking beats by ear.
+
+    Parameters
+    ----------
+    y : np.ndarray [shape=(n,)]
+        Mono samples.
+    sr : int
+        Their rate, Hz.
+    beat_times : np.ndarray [shape=(K,)]
+        Beats, seconds.
+    level : float
+        Click peak level (the music is scaled to peak 0.6 first).
+
+    Returns
+    -------
+    np.ndarray [shape=(n,), float32]
+        Music plus 30 ms 1.5 kHz clicks (exponential decay), clipped to [-1, 1].
+    """
+    y = np.asarray(y, np.float32)
+    peak = float(np.max(np.abs(y))) if len(y) else 0.0
+    out = (y * (0.6 / peak) if peak > 0 else y.copy()).astype(np.float32)
+    t = np.arange(int(0.03 * sr)) / sr
+    click = (level * np.sin(2 * np.pi * 1500.0 * t) * np.exp(-t / 0.006)).astype(np.float32)
+    for b in np.asarray(beat_times, np.float64):
+        i = int(round(b * sr))
+        if 0 <= i < len(out):
+            n = min(len(click), len(out) - i)
+            out[i:i + n] += click[:n]
+    return np.clip(out, -1.0, 1.0)
+
+
+def write_click_track(out: str | os.PathLike, music: str | os.PathLike,
+                      beat_times: np.ndarray, sr: int = 44100,
+                      max_duration: float | None = None) -> Path:
+    """Write ``music`` with a click on every beat (:func:`click_track`) to ``out``.
+
+    Parameters
+    ----------
+    out : str or PathLike
+        A ``.wav``, ``.flac`` or ``.ogg`` file to write (written next to it first, then
+        renamed).
+    music : str or PathLike
+        The audio file the beats belong to.
+    beat_times : np.ndarray [shape=(K,)]
+        Seconds.
+    sr : int
+        Sample rate of the file written, Hz.
+    max_duration : float, optional
+        Write only the first this many seconds.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
+    import soundfile as sf
+
+    from .io import load_audio
+    out = Path(out)
+    formats = {".wav": "WAV", ".flac": "FLAC", ".ogg": "OGG"}
+    if out.suffix.lower() not in formats:
+        raise AudioError(f"{out}: click track must be .wav, .flac or .ogg")
+    y, _ = load_audio(music, sr=sr, max_duration=max_duration)
+    tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sf.write(str(tmp), click_track(y, sr, beat_times), sr, format=formats[out.suffix.lower()])
+    tmp.replace(out)
+    return out

@@ -26,11 +26,12 @@ __all__ = ["BeatConfig", "DEFAULT_CONFIG", "OnsetStream", "onset_envelope"]
 
 @dataclass(frozen=True)
 class BeatConfig:
-    """Settings of the onset envelope and beat tracker.
+    """Settings of the onset envelope, the tempo path and the beat tracker.
 
-    The defaults were chosen by measuring on the procedural tracks of
-    :mod:`rdkit_dance.synth_music` (4 styles x 80-160 BPM, ``benchmarks/bench_beats.py``);
-    the reasons are in ``docs/music.md``.
+    The onset and tracker defaults were chosen on the procedural tracks of
+    :mod:`rdkit_dance.synth_music` (4 styles x 80-160 BPM), the tempo-path and clarity
+    defaults on those plus expressive-tempo and triple-metre tracks, real recordings, noise
+    and random clicks (``benchmarks/bench_beats.py``); the reasons are in ``docs/music.md``.
 
     Attributes
     ----------
@@ -42,18 +43,43 @@ class BeatConfig:
     n_mels : int
         Mel bands the spectral flux is averaged over.
     start_bpm, std_bpm : float
-        Centre (BPM) and width (octaves) of librosa's log-normal tempo prior.
+        Centre (BPM) and width (octaves) of the log-normal tempo prior: where the beat level
+        is ambiguous (80 or 160?), the tempo nearer 120 BPM wins. 0.8 octave, narrower than
+        librosa's 1.0: the comb favours the slower of two levels a little (its 2x period is
+        the faster one's 4x), and with 1.0 the drum tracks at 150 BPM went to 75.
     tempo_range : (float, float) or None
-        If given, tempos outside it are ruled out (BPM). ``None`` keeps librosa's prior only.
+        If given, only tempos in it are considered (BPM); ``None`` searches 40-240 BPM
+        (``rdkit-dance ... --tempo-range LO HI``).
+    tempo_window, tempo_hop : float
+        Length and spacing of the windows the local tempo is measured in, seconds. 6 s
+        holds 4 beats at 40 BPM and follows a tempo that swings +-15 % over 12 s.
+    tempo_drift : float
+        How fast the tempo may drift: std of the change in log2 tempo, octaves per square
+        root second (0.085: about 6 % per second).
+    tempo_jump : float
+        Probability per window of a jump to any tempo (a new section).
+    comb : float
+        Weight of the better of the 2x and 3x beat periods in a tempo's score (its beats
+        grouped in twos or threes), against 1 for the period itself: with it the beat level
+        beats the eighth-note level in 3/4.
+    accent_power : float
+        The envelope is raised to this power before the autocorrelation, so loud onsets
+        (the beats) count more than the steady texture between them (1.5: the eighth notes
+        of a slow waltz no longer win; with 1 they did at 80-84 BPM, with 2 drum tracks at
+        150 BPM went to half time).
     tightness : float
-        How strictly the tracker keeps to the tempo (librosa's default 100).
+        How strictly the tracker keeps to the tempo path (librosa's default 100).
     floor_db : float
         Spectral floor below full scale, dB; quieter detail is ignored (librosa uses 80 dB
         below the loudest frame; a fixed full-scale reference lets us work block by block).
-    min_pulse : float
-        Smallest :func:`pulse_clarity` at the beat period (0..1) that counts as a beat;
-        below it the audio has "no detectable beat". Noise, steady tones and randomly
-        timed hits measured below 0.1, the procedural tracks 0.5-0.7.
+    min_clarity : float
+        Smallest :func:`~rdkit_dance.audio.tempo.beat_clarity` that counts as a beat (1 =
+        no more regular than the same onsets shuffled); below it the audio has "no
+        detectable beat". Measured: white, pink and brown noise 0.3-1.14; the shared real
+        recordings 1.33 and up, procedural tracks 8-10 (``docs/music.md``;
+        ``rdkit-dance ... --min-clarity``).
+    clarity_surrogates : int
+        Shuffled envelopes :func:`~rdkit_dance.audio.tempo.beat_clarity` compares with.
     min_onset : float
         Smallest median onset strength at the beats found (dB per band); a steady tone
         measured 0.03, the procedural tracks 20-30, with loud white noise added about 3.
@@ -61,31 +87,50 @@ class BeatConfig:
         ``None``: log power in dB with the ``floor_db`` floor (librosa's recipe). A number
         ``g``: ``10 log10(1 + g P / P_full_scale)`` instead, linear below about
         ``-10 log10(g)`` dBFS, which keeps noise fluctuations in quiet bands out of the
-        flux: far more robust to hiss (F 0.99 instead of 0.84 with white noise at -20 dB,
-        ``g = 1000``) but it made octave errors on 11 % of the clean benchmark tracks, so
-        it is not the default.
-    local_tempo_after : float
-        Audio longer than this (seconds) gets a tempo per ``tempo_block`` seconds instead of
-        one for the whole: an hour-long mix changes tempo, a song does not (and one tempo
-        per song is the more robust choice there).
-    tempo_block : float
-        Block length for the local tempo (and for computing the tempogram piecewise),
-        seconds.
+        flux: more robust to hiss, but not the default (``docs/music.md``).
     """
 
     hop_length: int = 256
     n_fft: int = 1024
     n_mels: int = 64
     start_bpm: float = 120.0
-    std_bpm: float = 1.0
+    std_bpm: float = 0.8
     tempo_range: tuple[float, float] | None = None
+    tempo_window: float = 6.0
+    tempo_hop: float = 0.5
+    tempo_drift: float = 0.085
+    tempo_jump: float = 0.002
+    comb: float = 0.5
+    accent_power: float = 1.5
     tightness: float = 100.0
     floor_db: float = 80.0
-    min_pulse: float = 0.1
+    min_clarity: float = 1.2
+    clarity_surrogates: int = 8
     min_onset: float = 1.0
     log_gain: float | None = None
-    local_tempo_after: float = 600.0
-    tempo_block: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.tempo_range is not None:
+            try:
+                lo, hi = (float(x) for x in self.tempo_range)
+            except (TypeError, ValueError):
+                raise AudioError(f"tempo_range must be two numbers (LO, HI) in BPM, got "
+                                 f"{self.tempo_range!r}") from None
+            if not (np.isfinite(lo) and np.isfinite(hi) and 10.0 <= lo < hi <= 1000.0):
+                raise AudioError(f"tempo_range must be LO < HI between 10 and 1000 BPM, "
+                                 f"got {self.tempo_range!r}")
+            object.__setattr__(self, "tempo_range", (lo, hi))
+        for name in ("tempo_window", "tempo_hop", "tempo_drift", "std_bpm", "start_bpm",
+                     "tightness", "accent_power"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise AudioError(f"BeatConfig.{name} must be a positive number, got {v!r}")
+        if not 0.0 < self.tempo_jump < 1.0:
+            raise AudioError(f"BeatConfig.tempo_jump must be in (0, 1), got "
+                             f"{self.tempo_jump!r}")
+        if not (isinstance(self.min_clarity, (int, float)) and self.min_clarity >= 0):
+            raise AudioError(f"BeatConfig.min_clarity must be a number >= 0, got "
+                             f"{self.min_clarity!r}")
 
     @property
     def time_offset(self) -> float:

@@ -1,35 +1,28 @@
-"""Procedural music with known beats: drums, bass and chords per dance style (SPEC section 2).
+"""Rendering procedural music: instruments, the sequencer, tempo that drifts, writing files.
 
-AIST++ music cannot be shipped here, so the sample corpus makes its own: a small drum
-machine plus a bass line and chord stabs, written sample by sample in numpy. Because we place
-every note ourselves, the true beat times are known exactly, and beat tracking
-(:mod:`rdkit_dance.audio`) can be scored against them.
+:func:`synth_music` renders a :class:`~rdkit_dance.synth_music.MusicStyle` at a tempo with a
+small drum machine plus a bass line and chord stabs, written sample by sample in numpy.
+Because every note is placed here, the true beat times are known exactly, and beat tracking
+(:mod:`rdkit_dance.audio`) can be scored against them. :func:`vary_tempo` makes a track
+speed up and slow down (rubato) and moves its true beats along; :func:`write_audio` writes
+any samples atomically.
 
-The patterns are written the way a drum machine shows them: one character per 16th note,
-``X`` an accented hit, ``x`` a normal hit, ``o`` a soft (ghost) hit, ``.`` a rest. A 4/4 bar
-has 16 steps, a 3/4 bar 12. Each style keeps the beat easy to hear where a beat tracker
-needs it: a kick on the downbeat, snare (or chord "pah") on the other beats, hi-hats on
-8ths accented on the beats, bass notes starting on beats. (With only a kick and an off-beat
-hi-hat, librosa locks half a beat out of phase, so no style is built like that.)
-
-Example
--------
->>> from rdkit_dance.synth_music import synth_music
->>> track = synth_music("house", tempo=124, n_beats=16, seed=1)
->>> track.meter, len(track.beat_times), round(track.duration, 3)
-(4, 16, 7.742)
+Not here: the styles' patterns (:mod:`rdkit_dance.synth_music.styles`). scipy and soundfile
+are imported inside the functions.
 """
 from __future__ import annotations
 
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MusicStyle", "STYLES", "SynthTrack", "synth_music", "write_audio", "pick_tempo",
-           "AUDIO_SUFFIXES"]
+from .styles import DEFAULT_LEVELS, MusicStyle, get_style
+
+__all__ = ["SynthTrack", "synth_music", "vary_tempo", "write_audio", "AUDIO_SUFFIXES",
+           "MIN_TEMPO", "MAX_TEMPO"]
 
 # Hit strengths for the pattern characters.
 _VEL = {"X": 1.0, "x": 0.7, "o": 0.35, ".": 0.0}
@@ -38,133 +31,6 @@ _VEL = {"X": 1.0, "x": 0.7, "o": 0.35, ".": 0.0}
 # (SPEC section 2); a little room either side lets lessons play with extremes.
 MIN_TEMPO, MAX_TEMPO = 40.0, 240.0
 
-
-@dataclass(frozen=True)
-class MusicStyle:
-    """One music style: meter, feel and the patterns of a one-bar loop.
-
-    Attributes
-    ----------
-    name : str
-        Style name, matching a dance style of :mod:`rdkit_dance.synth`.
-    meter : int
-        Beats per bar (4 for 4/4, 3 for 3/4).
-    tempo_range : (float, float)
-        Typical tempo, BPM; :func:`pick_tempo` draws from it. Any tempo in
-        ``[MIN_TEMPO, MAX_TEMPO]`` can still be rendered.
-    swing : float
-        Delay of the off 16ths (steps 1 and 3 of each beat) as a fraction of a 16th note;
-        0 is straight, 1/3 a triplet shuffle. Beats and 8th off-beats are never moved, so the
-        true beat times stay exact.
-    kick, snare, hat, open_hat : str
-        One character per 16th step (``4 * meter`` characters): ``X x o .``.
-    bass : tuple of (step, semitones, length_steps)
-        Bass notes of one bar: start step, pitch above the bar's chord root, length in 16ths.
-    chords : tuple of (step, length_steps)
-        Chord stabs of one bar.
-    progressions : tuple of tuple of int
-        Candidate chord-root sequences (semitones above the key, one per bar); the seed
-        picks one.
-    quality : str
-        ``'minor'``, ``'major'``, ``'min7'`` or ``'maj7'`` chord shape.
-    bass_wave : str
-        ``'saw'``, ``'square'`` or ``'sine'``.
-    bass_cutoff, chord_cutoff : float
-        Low-pass corner of the bass and chord buses, Hz.
-    kick_pitch : (float, float)
-        Start and end frequency of the kick's pitch sweep, Hz.
-    levels : dict
-        Mix level per part (``kick snare hat open_hat bass chords``).
-    """
-
-    name: str
-    meter: int
-    tempo_range: tuple[float, float]
-    swing: float
-    kick: str
-    snare: str
-    hat: str
-    open_hat: str
-    bass: tuple[tuple[int, int, float], ...]
-    chords: tuple[tuple[int, float], ...]
-    progressions: tuple[tuple[int, ...], ...]
-    quality: str = "minor"
-    bass_wave: str = "saw"
-    bass_cutoff: float = 900.0
-    chord_cutoff: float = 2500.0
-    kick_pitch: tuple[float, float] = (150.0, 48.0)
-    levels: dict = field(default_factory=dict)
-    description: str = ""
-
-    @property
-    def steps_per_bar(self) -> int:
-        return 4 * self.meter
-
-
-_DEFAULT_LEVELS = {"kick": 1.0, "snare": 0.55, "hat": 0.16, "open_hat": 0.12,
-                   "bass": 0.32, "chords": 0.16}
-
-
-def _levels(**kw: float) -> dict:
-    out = dict(_DEFAULT_LEVELS)
-    out.update(kw)
-    return out
-
-
-STYLES: dict[str, MusicStyle] = {
-    # Breakbeat / boom-bap for breaking: swung 16ths, syncopated kick, hard backbeat.
-    "breaking": MusicStyle(
-        name="breaking", meter=4, tempo_range=(95.0, 125.0), swing=0.22,
-        kick="X.......X.o.....",
-        snare="....X.......X...",
-        hat="X.o.X.ooX.o.X.o.",
-        open_hat="................",
-        bass=((0, 0, 3), (4, 0, 2), (8, 7, 2), (10, 10, 2), (12, 12, 2)),
-        chords=((0, 2), (8, 2)),
-        progressions=((0, 0, 3, 5), (0, 5, 3, 3), (0, 0, 8, 7)),
-        quality="min7", bass_wave="saw", bass_cutoff=700.0, chord_cutoff=1800.0,
-        kick_pitch=(140.0, 45.0), levels=_levels(snare=0.6, chords=0.14),
-        description="breakbeat: swung 16ths, syncopated kick, snare on 2 and 4"),
-    # House: four on the floor, clap on 2 and 4, closed 16ths, open hat between beats.
-    "house": MusicStyle(
-        name="house", meter=4, tempo_range=(118.0, 132.0), swing=0.08,
-        kick="X...X...X...X...",
-        snare="....X.......X...",
-        hat="X.o.X.o.X.o.X.o.",
-        open_hat="..o...o...o...o.",
-        bass=((0, 0, 2), (3, 12, 1), (4, 0, 2), (8, 0, 2), (10, 12, 1), (12, 7, 2)),
-        chords=((0, 3), (6, 2), (12, 2)),
-        progressions=((0, 5, 3, 10), (0, 0, 5, 5), (0, 8, 3, 10)),
-        quality="min7", bass_wave="square", bass_cutoff=1000.0, chord_cutoff=3200.0,
-        kick_pitch=(160.0, 50.0), levels=_levels(snare=0.45, open_hat=0.1, chords=0.15),
-        description="house: four-on-the-floor kick, clap on 2 and 4, off-beat open hats"),
-    # Funk for popping: straight, tight 16ths, punchy snare, staccato bass and stabs.
-    "popping": MusicStyle(
-        name="popping", meter=4, tempo_range=(92.0, 118.0), swing=0.0,
-        kick="X.......X..o....",
-        snare="....X.......X...",
-        hat="XoooXoooXoooXooo",
-        open_hat="..............o.",
-        bass=((0, 0, 1.5), (4, 12, 1), (8, 0, 1.5), (11, 3, 1), (12, 5, 1)),
-        chords=((0, 1), (4, 1), (8, 1), (12, 1)),
-        progressions=((0, 0, 5, 5), (0, 3, 5, 3), (0, 10, 8, 7)),
-        quality="min7", bass_wave="saw", bass_cutoff=1200.0, chord_cutoff=2800.0,
-        kick_pitch=(170.0, 55.0), levels=_levels(snare=0.6, chords=0.13),
-        description="funk: straight 16ths, staccato bass, a chord stab on every beat"),
-    # Waltz in 3/4: "oom-pah-pah", bass on 1, chord stabs on 2 and 3, a soft kick under them.
-    "waltz": MusicStyle(
-        name="waltz", meter=3, tempo_range=(84.0, 150.0), swing=0.0,
-        kick="X...o...o...",
-        snare="....x...x...",
-        hat="X.o.x.o.x.o.",
-        open_hat="............",
-        bass=((0, 0, 4), (4, 7, 1), (8, 12, 1)),
-        chords=((4, 3), (8, 3)),
-        progressions=((0, 5, 7, 0), (0, 9, 5, 7), (0, 0, 5, 7)),
-        quality="major", bass_wave="sine", bass_cutoff=600.0, chord_cutoff=2200.0,
-        kick_pitch=(120.0, 50.0), levels=_levels(kick=0.9, snare=0.3, hat=0.12, chords=0.22),
-        description="waltz: 3/4, bass on the downbeat, chords on beats 2 and 3"),
-}
 
 _CHORD_SHAPES = {"minor": (0, 3, 7), "major": (0, 4, 7), "min7": (0, 3, 7, 10),
                  "maj7": (0, 4, 7, 11)}
@@ -218,24 +84,6 @@ class SynthTrack:
     def write(self, path: str | Path) -> Path:
         """Write the audio (format from the suffix, see :func:`write_audio`)."""
         return write_audio(path, self.y, self.sr)
-
-
-def pick_tempo(style: str, rng: np.random.Generator | int | None = None) -> float:
-    """A tempo (BPM, rounded to 0.5) drawn uniformly from the style's typical range."""
-    st = _style(style)
-    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    lo, hi = st.tempo_range
-    return float(np.round(rng.uniform(lo, hi) * 2) / 2)
-
-
-def _style(style: str | MusicStyle) -> MusicStyle:
-    if isinstance(style, MusicStyle):
-        return style
-    try:
-        return STYLES[style]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown music style {style!r}; choose one of "
-                         f"{', '.join(sorted(STYLES))}") from None
 
 
 # ----------------------------------------------------------------------------- instruments
@@ -375,7 +223,7 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
         On an unknown style, a tempo out of range, both or neither of ``n_beats`` and
         ``duration``, fewer than one beat, or a bad sample rate.
     """
-    st = _style(style)
+    st = get_style(style)
     tempo = float(tempo)
     if not np.isfinite(tempo) or not MIN_TEMPO <= tempo <= MAX_TEMPO:
         raise ValueError(f"tempo must be between {MIN_TEMPO:g} and {MAX_TEMPO:g} BPM, "
@@ -404,7 +252,7 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
     key = 36 + int(rng.integers(0, 12))            # bass root, MIDI 36-47 (C2-B2)
     prog = st.progressions[int(rng.integers(0, len(st.progressions)))]
     shape = _CHORD_SHAPES[st.quality]
-    lv = st.levels or _DEFAULT_LEVELS
+    lv = st.levels or DEFAULT_LEVELS
 
     # One-shot drum sounds, made once per track (the seed fixes their noise).
     sounds = {"kick": _kick(sr, *st.kick_pitch, rng), "snare": _snare(sr, rng),
@@ -413,14 +261,15 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
     bass = np.zeros(n)
     chords = np.zeros(n)
 
-    step_dur = period / 4.0
+    sub = st.subdivision
+    step_dur = period / sub
     spb = st.steps_per_bar
     n_bars = int(np.ceil(n_beats / st.meter))
 
     def step_time(bar: int, step: float) -> float:
         # Swing delays the odd 16ths only (steps 1 and 3 of a beat); beats stay on the grid.
         t = (bar * spb + step) * step_dur
-        if st.swing and int(step) % 2 == 1 and float(step).is_integer():
+        if st.swing and sub == 4 and int(step) % 2 == 1 and float(step).is_integer():
             t += st.swing * step_dur
         return t
 
@@ -439,14 +288,14 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
                 _add(drums, sample(step_time(bar, step)), sounds[part], lv[part] * v)
         # A fill on the last bar of every four: ghost snares on two off-beat 8ths. (Not on
         # the 16th right before the downbeat: its noise tail would mask the kick's onset.)
-        if bar % 4 == 3 and st.meter == 4:
+        if bar % 4 == 3 and st.meter == 4 and sub == 4:
             for step in (10, 14):
                 _add(drums, sample(step_time(bar, step)), sounds["snare"],
                      lv["snare"] * 0.3 * (0.8 + 0.4 * rng.random()))
         root = key + prog[bar % len(prog)]
         for step, semis, length in st.bass:
             # Occasionally jump an octave on off-beat notes for variety.
-            oct_up = 12 if (step % 4 and rng.random() < 0.15) else 0
+            oct_up = 12 if (step % sub and rng.random() < 0.15) else 0
             note = _bass_note(sr, st.bass_wave, root + semis + oct_up, length * step_dur)
             _add(bass, sample(step_time(bar, step)), note, lv["bass"])
         chord_notes = [root + 24 + s for s in shape]
@@ -462,6 +311,65 @@ def synth_music(style: str | MusicStyle, tempo: float, n_beats: int | None = Non
     return SynthTrack(y=y.astype(np.float32), sr=sr, beat_times=beat_times,
                       downbeat_times=beat_times[::st.meter].copy(), tempo=tempo,
                       style=st.name, meter=st.meter, seed=int(seed), key=key)
+
+
+# ----------------------------------------------------------------------------- rubato
+
+def vary_tempo(track: SynthTrack, depth: float = 0.15, cycle: float = 12.0,
+               phase: float = 0.0) -> SynthTrack:
+    """The same track played with a tempo that swings up and down (rubato), true beats moved
+    along.
+
+    The playback rate is ``1 + depth * sin(2 pi t / cycle + phase)`` at output time ``t``
+    (seconds): the track runs ``depth`` faster and slower in turn, like a phrase that rushes
+    and relaxes. The audio is read at the warped positions (linear interpolation, so pitch
+    follows the rate, as on a tape); each true beat lands where its sample lands.
+
+    Parameters
+    ----------
+    track : SynthTrack
+        A steady track (:func:`synth_music`).
+    depth : float
+        Largest tempo change, as a fraction (0.15: +-15 %), in [0, 0.5].
+    cycle : float
+        Seconds of one speed-up and slow-down.
+    phase : float
+        Where in the cycle the track starts, radians (0: at the nominal tempo, speeding up).
+
+    Returns
+    -------
+    SynthTrack
+        ``y`` warped (float32), ``beat_times`` and ``downbeat_times`` at their new times
+        (seconds; beats past the end dropped), ``tempo`` the nominal one (the mean over a
+        whole cycle).
+
+    Raises
+    ------
+    ValueError
+        On a depth outside [0, 0.5] or a cycle that is not positive.
+    """
+    depth, cycle = float(depth), float(cycle)
+    if not 0.0 <= depth <= 0.5:
+        raise ValueError(f"depth must be in [0, 0.5], got {depth!r}")
+    if not (np.isfinite(cycle) and cycle > 0):
+        raise ValueError(f"cycle must be a positive number of seconds, got {cycle!r}")
+    y = np.asarray(track.y, np.float64)
+    sr = track.sr
+    n_out = int(np.ceil(len(y) / (1.0 - depth))) + 1
+    t = np.arange(n_out) / sr
+    rate = 1.0 + depth * np.sin(2.0 * np.pi * t / cycle + phase)
+    pos = np.concatenate([[0.0], np.cumsum(rate[:-1])])       # input sample at each output
+    keep = pos <= len(y) - 1
+    t, pos = t[keep], pos[keep]
+    out = np.interp(pos, np.arange(len(y)), y).astype(np.float32)
+
+    def move(times: np.ndarray) -> np.ndarray:
+        times = np.asarray(times, np.float64)
+        times = times[times * sr <= pos[-1]]
+        return np.interp(times * sr, pos, t)
+
+    return replace(track, y=out, beat_times=move(track.beat_times),
+                   downbeat_times=move(track.downbeat_times))
 
 
 # ----------------------------------------------------------------------------- writing
