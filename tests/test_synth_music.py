@@ -6,8 +6,8 @@ import time
 import numpy as np
 import pytest
 
-from rdkit_dance.synth_music import (STYLES, MusicStyle, SynthTrack, pick_tempo, synth_music,
-                                     write_audio)
+from rdkit_dance.synth_music import (CHECK_STYLES, STYLES, MusicStyle, SynthTrack, pick_tempo,
+                                     synth_music, vary_tempo, write_audio)
 
 
 def test_styles_match_the_dance_styles():
@@ -142,3 +142,53 @@ def test_write_audio_bad_input_leaves_nothing(tmp_path):
     with pytest.raises(ValueError, match="audio contains NaN or inf"):
         write_audio(tmp_path / "a.wav", np.array([0.0, np.nan]), 22050)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_check_styles_render_and_are_not_corpus_styles():
+    assert set(CHECK_STYLES).isdisjoint(STYLES)
+    st = CHECK_STYLES["slow_waltz"]
+    assert st.meter == 3 and len(st.snare) == st.steps_per_bar == 12
+    tr = synth_music("slow_waltz", 84, n_beats=9, seed=0)
+    np.testing.assert_allclose(tr.beat_times, np.arange(9) * 60 / 84)
+    assert tr.style == "slow_waltz" and len(tr.downbeat_times) == 3
+    with pytest.raises(ValueError, match="unknown music style 'tango'"):
+        synth_music("tango", 100, n_beats=4)
+
+
+def test_triplet_subdivision_places_steps_on_thirds():
+    # A shuffle with one hit per bar on the last triplet 8th of beat 1: it must sound a third
+    # of a beat before beat 2, and the 16th-note default must be untouched.
+    one = MusicStyle(name="trip", meter=4, tempo_range=(100, 120), swing=0.0,
+                     kick="X...........", snare="..X.........", hat="." * 12,
+                     open_hat="." * 12, bass=(), chords=(), progressions=((0,),),
+                     subdivision=3)
+    assert one.steps_per_bar == 12 and STYLES["house"].steps_per_bar == 16
+    with pytest.raises(ValueError, match="style 'trip': kick must be 12 of"):
+        MusicStyle(name="trip", meter=4, tempo_range=(100, 120), swing=0.0, kick="X" * 16,
+                   snare="." * 12, hat="." * 12, open_hat="." * 12, bass=(), chords=(),
+                   progressions=((0,),), subdivision=3)
+    tr = synth_music(one, 60, n_beats=4, seed=0)
+    loud = np.flatnonzero(np.abs(tr.y) > 0.05)
+    second = loud[loud > 0.3 * tr.sr][0] / tr.sr          # the snare, after the kick's tail
+    assert second == pytest.approx(2 / 3, abs=0.01)
+
+
+def test_vary_tempo_moves_the_beats_with_the_audio():
+    tr = synth_music("house", 100, duration=24.0, seed=2)
+    v = vary_tempo(tr, depth=0.15, cycle=12.0)
+    local = 60 / np.diff(v.beat_times)
+    assert local.max() == pytest.approx(115, abs=2) and local.min() == pytest.approx(85, abs=2)
+    assert v.tempo == 100 and v.sr == tr.sr and v.y.dtype == np.float32
+    # Each true beat is where its kick is: the onset of the warped audio sits on it.
+    for t in v.beat_times[1:-1:4]:
+        i = int(round(t * v.sr))
+        before = np.abs(v.y[i - 200:i - 20]).max()
+        after = np.abs(v.y[i:i + 200]).max()
+        assert after > 3 * before
+    same = vary_tempo(tr, depth=0.0)
+    np.testing.assert_allclose(same.beat_times, tr.beat_times, atol=1e-9)
+    np.testing.assert_allclose(same.y, tr.y, atol=1e-6)
+    with pytest.raises(ValueError, match="depth must be in"):
+        vary_tempo(tr, depth=0.8)
+    with pytest.raises(ValueError, match="cycle must be a positive"):
+        vary_tempo(tr, cycle=0)

@@ -86,6 +86,17 @@ class MusicStyle:
     description: str = ""
     subdivision: int = 4
 
+    def __post_init__(self) -> None:
+        if self.subdivision not in (2, 3, 4) or not isinstance(self.meter, int) or self.meter < 1:
+            raise ValueError(f"style {self.name!r}: meter must be a whole number >= 1 and "
+                             f"subdivision 2, 3 or 4, got {self.meter!r} and "
+                             f"{self.subdivision!r}")
+        for part in ("kick", "snare", "hat", "open_hat"):
+            pattern = getattr(self, part)
+            if len(pattern) != self.steps_per_bar or not set(pattern) <= set("Xxo."):
+                raise ValueError(f"style {self.name!r}: {part} must be {self.steps_per_bar} "
+                                 f"of 'X x o .' (one per step), got {pattern!r}")
+
     @property
     def steps_per_bar(self) -> int:
         return self.subdivision * self.meter
