@@ -166,6 +166,8 @@ def diagnose(bundle, corpus, dances) -> None:
           "motions (the oracle):")
     print(f"      {'clip':16s} {'truth':>6s} {'recon':>6s} {'oracle':>7s} {'+1 copy':>8s} "
           f"{'+2 copies':>9s}   slowest frame rel. key: truth/recon/oracle")
+    copies_data: list[list] = [[], []]
+    copies_oracle: list[list] = [[], []]
     for clip in corpus.test:
         d = clip.load_dance()
         j, n = d.joints, d.n_frames
@@ -183,11 +185,19 @@ def diagnose(bundle, corpus, dances) -> None:
                     if x // 4 + q < nxt // 4:
                         b3[x // 4 + q] = b3[x // 4]
             lags.append(finish_joints(tok.decode(t2, b3, n_frames=n), feet=False))
+        for x, nxt in zip(f[:-1], f[1:]):   # how often the codes after a key repeat it
+            for q in (1, 2):
+                if x // 4 + q < nxt // 4:
+                    copies_data[q - 1].append(bot[x // 4 + q] == bot[x // 4])
+                    copies_oracle[q - 1].append(b2[x // 4 + q] == b2[x // 4])
         slow = [int(np.argmin(speed_profile(x, f))) - 15 for x in (j, rec, lags[0])]
         print(f"      {clip.name:16s} {beat_lag(j, d.beat_frames):+6.1f} "
               f"{beat_lag(rec, d.beat_frames):+6.1f} {beat_lag(lags[0], d.beat_frames):+7.1f} "
               f"{beat_lag(lags[1], d.beat_frames):+8.1f} {beat_lag(lags[2], d.beat_frames):+9.1f}"
               f"   {slow[0]:+d}/{slow[1]:+d}/{slow[2]:+d}")
+    print("      the 1st / 2nd bottom code after a key repeats it: data "
+          f"{np.mean(copies_data[0]):.0%} / {np.mean(copies_data[1]):.0%}, oracle "
+          f"{np.mean(copies_oracle[0]):.0%} / {np.mean(copies_oracle[1]):.0%}")
     print("  (b) generated dances: mean offset of each key frame's motion beat by the key "
           "frame's place in its 4-frame bottom code (house, waltz: no holds)")
     by_phase: dict[int, list] = {}

@@ -47,8 +47,9 @@ FOOT_HEIGHT = 0.03
 #: at 0.1-0.3 m/s (pivots, weight shifts, waltz glides); a decoder's planted foot slides at
 #: up to ~1.3 m/s, a swinging foot moves at 1.5-4 m/s. Chosen with FOOT_BLEND and
 #: FOOT_MIN_FRAMES by the sweep in docs/motion-cleanup.md: at 1.0 the generated waltzes keep
-#: 1.27x their training data's PFC (their planted feet slide at 1.0-1.25 m/s); at 1.25 every
-#: group is under 0.6x, for 0.7 cm more leg movement; 1.5 makes the legs accelerate harder.
+#: 1.2-1.3x their training data's PFC (their planted feet slide at 1.0-1.25 m/s); at 1.25
+#: every group is under 0.6x, for 0.6 cm more leg movement; 1.5 makes the legs accelerate
+#: harder.
 FOOT_SPEED = 1.25
 #: Shortest contact kept, frames (shorter gaps between contacts are closed first). With 3,
 #: contacts flicker on and off and the worst group's PFC is 1.7x its data's (0.55x with 6).
