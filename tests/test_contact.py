@@ -31,9 +31,9 @@ def sliding_walk(n_frames: int = 240, slide: float = 0.3) -> np.ndarray:
     """A walk in place by forward kinematics, then a drift of ``slide`` m/s.
 
     Legs swing in opposition (hip flexion), the swinging leg bends its knee so its foot
-    lifts, the ankles keep the feet flat. The root is first moved so the stance foot (the lower one) stays exactly still, a
-    clean walk; then the whole body drifts forward, so every planted foot slides at
-    ``slide`` m/s, the decoder flaw foot locking removes.
+    lifts, the ankles keep the feet flat. The root is first moved so the stance foot (the
+    lower one) stays exactly still, a clean walk; then the whole body drifts forward, so
+    every planted foot slides at ``slide`` m/s, the decoder flaw foot locking removes.
     """
     t = np.arange(n_frames)
     phase = 2 * np.pi * t / 60.0                      # one stride per second
@@ -159,7 +159,8 @@ def test_two_bone_ik_reaches_reachable_targets_and_keeps_lengths():
     k2, a2 = two_bone_ik(hip, knee, ankle, target)
     np.testing.assert_allclose(a2, target, atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(k2 - hip, axis=1), np.linalg.norm(knee - hip, axis=1))
-    np.testing.assert_allclose(np.linalg.norm(a2 - k2, axis=1), np.linalg.norm(ankle - knee, axis=1))
+    np.testing.assert_allclose(np.linalg.norm(a2 - k2, axis=1),
+                               np.linalg.norm(ankle - knee, axis=1))
     far = hip + [0.0, -2.0, 0.0]                          # out of reach: eased onto it
     _, a3 = two_bone_ik(hip, knee, ankle, far)
     assert np.all(np.linalg.norm(a3 - hip, axis=1) <= 0.81)
