@@ -1,19 +1,36 @@
-"""Beat tracking on the procedural music: F-measure and timing error across styles and tempos.
+"""Beat tracking: procedural music with known beats, harder known-beat music, real recordings
+against librosa, and audio that must be refused.
 
-For every style of :data:`rdkit_dance.synth_music.STYLES` and every tempo (default 80, 90,
-..., 160 BPM) a track is rendered with known beats, :func:`rdkit_dance.audio.beat_track`
-finds beats in it, and :func:`rdkit_dance.audio.beat_f_measure` scores them: F-measure
-with a +-70 ms window after skipping the first 5 s (as mir_eval does), and the median
-absolute error of matched beats. Targets (issue 2): F >= 0.95 and median error <= 25 ms.
+Sections (all by default; pick some with ``--sections``):
+
+- ``grid``: for every style of :data:`rdkit_dance.synth_music.STYLES` and every tempo (default
+  80, 90, ..., 160 BPM) a track is rendered with known beats,
+  :func:`rdkit_dance.audio.beat_track` finds beats in it, and
+  :func:`rdkit_dance.audio.beat_f_measure` scores them: F-measure with a +-70 ms window after
+  skipping the first 5 s (as mir_eval does), and the median absolute error of matched beats.
+  Targets: F >= 0.95 and median error <= 25 ms on every track.
+- ``corpus``: the sample corpus ``rdkit-dance synth`` makes with its defaults (24 clips),
+  each clip's music file against the true beats in ``corpus.json``.
+- ``hard``: the triple-metre ``slow_waltz`` (8th notes as busy as the beats) at 80-100 BPM,
+  and tracks whose tempo swings +-15 % over 12 s (:func:`rdkit_dance.synth_music.vary_tempo`);
+  true beats known.
+- ``real``: the recordings in ``../shared/data/real/music`` (no true beats): our tempo and
+  beats against ``librosa.beat.beat_track`` with its defaults (F of our beats against
+  librosa's, no seconds skipped), the range of our tempo path, beat clarity, and how many
+  were refused (target 0). ``--clicks DIR`` writes each with clicks on our beats and on
+  librosa's, to check by ear.
+- ``refuse``: white, pink and brown noise, randomly timed clicks and silence: which are
+  refused, with their beat clarity (1 = no more regular than shuffled).
 
 ``--long MINUTES`` instead writes an hour-long (or any length) synthetic file to a temporary
-folder and measures what :func:`rdkit_dance.audio.load_music` costs on it: seconds and
-peak resident memory of a fresh process.
+folder and measures what :func:`rdkit_dance.audio.load_music` costs on it: seconds and peak
+resident memory of a fresh process.
 
 Usage::
 
-    python benchmarks/bench_beats.py                      # 4 styles x 9 tempos, 30 s each
-    python benchmarks/bench_beats.py --hop 512 --n-fft 2048   # librosa-like settings
+    python benchmarks/bench_beats.py                      # every section
+    python benchmarks/bench_beats.py --sections real --clicks /tmp/clicks
+    python benchmarks/bench_beats.py --sections grid --hop 512 --n-fft 2048
     python benchmarks/bench_beats.py --long 60            # hour-long file: time and memory
 """
 from __future__ import annotations
@@ -31,8 +48,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rdkit_dance.audio import BeatConfig, beat_f_measure, beat_track  # noqa: E402
-from rdkit_dance.synth_music import STYLES, synth_music  # noqa: E402
+from rdkit_dance.audio import (AudioError, BeatConfig, beat_clarity, beat_f_measure,  # noqa: E402
+                               beat_track, load_audio, onset_envelope, tempo_curve)
+from rdkit_dance.synth_music import STYLES, synth_music, vary_tempo  # noqa: E402
+
+SR = 22050
+REAL_MUSIC = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "music"
 
 
 def _librosa_default(y: np.ndarray, sr: int) -> tuple[float, np.ndarray]:
@@ -96,6 +117,154 @@ def print_grid(rows: list[dict], cfg: BeatConfig | str) -> dict:
     print("targets (every track F >= 0.95 and median error <= 25 ms):",
           "met" if ok else "NOT met")
     return summary
+
+
+def _track(y: np.ndarray, sr: int, cfg: BeatConfig, name: str) -> tuple[float, np.ndarray]:
+    try:
+        return beat_track(y, sr, config=cfg, name=name)
+    except AudioError:
+        return 0.0, np.zeros(0)
+
+
+def run_corpus(cfg: BeatConfig, folder: str | None) -> dict:
+    """Every clip of a sample corpus (made here with ``rdkit-dance synth``'s defaults unless
+    ``folder`` is given) against its true beats."""
+    from rdkit_dance.datasets import load_corpus
+    from rdkit_dance.synth import make_corpus
+    tmp = None
+    if folder is None:
+        tmp = tempfile.TemporaryDirectory()
+        make_corpus(tmp.name, n_clips=24, seed=0, duration=24.0)
+        folder = tmp.name
+    scores, tempo_ok, tracks = [], [], {}
+    for clip in load_corpus(folder):
+        if clip.music in tracks:
+            continue
+        y, sr = load_audio(clip.music, sr=SR)
+        tempo, beats = _track(y, sr, cfg, clip.name)
+        true = np.asarray(clip.extra["beat_times"])
+        tracks[clip.music] = beat_f_measure(true, beats).f_measure
+        scores.append(tracks[clip.music])
+        tempo_ok.append(abs(tempo / clip.extra["tempo"] - 1) <= 0.05)
+    f = np.array(scores)
+    print(f"corpus ({len(f)} tracks of {folder if tmp is None else 'rdkit-dance synth defaults'}"
+          f"): mean F {f.mean():.3f}, min F {f.min():.3f}, tempo within 5 % on "
+          f"{100 * np.mean(tempo_ok):.0f} %")
+    if tmp is not None:
+        tmp.cleanup()
+    return dict(tracks=len(f), mean_f=float(f.mean()), min_f=float(f.min()),
+                tempo_within_5pct=float(np.mean(tempo_ok)))
+
+
+def run_hard(cfg: BeatConfig) -> dict:
+    """Triple metre with busy 8ths, and expressive tempo (+-15 % over 12 s)."""
+    rows = []
+    for tempo in (80, 84, 88, 92, 96, 100):
+        tr = synth_music("slow_waltz", tempo, duration=30.0, seed=tempo)
+        found, beats = _track(tr.y, tr.sr, cfg, "slow_waltz")
+        rows.append(("slow_waltz 3/4", tempo, found, beat_f_measure(tr.beat_times, beats)))
+    for style in ("breaking", "house", "popping", "waltz"):
+        for tempo in (90, 120):
+            tr = vary_tempo(synth_music(style, tempo, duration=40.0, seed=1), 0.15, 12.0)
+            found, beats = _track(tr.y, tr.sr, cfg, style)
+            rows.append((f"{style} +-15 %", tempo, found, beat_f_measure(tr.beat_times, beats)))
+    print(f"{'track':16s} {'tempo':>5s} {'found':>6s} {'F':>6s}")
+    for name, tempo, found, sc in rows:
+        print(f"{name:16s} {tempo:5d} {found:6.1f} {sc.f_measure:6.3f}")
+    out = {}
+    for kind in ("slow_waltz", "+-15 %"):
+        sub = [r for r in rows if kind in r[0]]
+        f = np.array([r[3].f_measure for r in sub])
+        ok = np.mean([abs(r[2] / r[1] - 1) <= (0.05 if kind == "slow_waltz" else 0.1)
+                      for r in sub])
+        print(f"  {kind}: {len(sub)} tracks, mean F {f.mean():.3f}, min F {f.min():.3f}, "
+              f"tempo right on {100 * ok:.0f} %")
+        out[kind] = dict(tracks=len(sub), mean_f=float(f.mean()), min_f=float(f.min()),
+                         tempo_right=float(ok))
+    return out
+
+
+def run_real(cfg: BeatConfig, clicks: str | None) -> dict:
+    """The shared real recordings: ours against librosa.beat.beat_track (defaults)."""
+    import librosa
+    files = sorted(REAL_MUSIC.glob("*.ogg"))
+    if not files:
+        print(f"real: no recordings in {REAL_MUSIC}")
+        return {}
+    print(f"{'recording':34s} {'s':>5s} {'ours':>6s} {'path 10-90 %':>13s} {'clarity':>7s} "
+          f"{'librosa':>7s} {'F vs librosa':>12s}")
+    rows, refused = [], 0
+    for f in files:
+        y, sr = load_audio(f, sr=SR)
+        t0 = time.perf_counter()
+        try:
+            tempo, beats = beat_track(y, sr, config=cfg, name=f.name)
+        except AudioError as exc:
+            refused += 1
+            tempo, beats = 0.0, np.zeros(0)
+            print(f"  REFUSED {f.name}: {exc}")
+        dt = time.perf_counter() - t0
+        env, times = onset_envelope(y, sr, cfg)
+        curve = tempo_curve(env, sr, cfg)
+        lo, hi = np.percentile(curve.bpm, [10, 90])
+        clarity = beat_clarity(np.minimum(env, 2 * np.percentile(env, 99)), sr, cfg)
+        lt, lb = librosa.beat.beat_track(y=y, sr=sr, units="time")
+        lt = float(np.atleast_1d(lt)[0])
+        agree = beat_f_measure(lb, beats, skip=0.0).f_measure
+        print(f"{f.name[:34]:34s} {len(y) / sr:5.1f} {tempo:6.1f} {lo:6.1f}-{hi:6.1f} "
+              f"{clarity:7.2f} {lt:7.1f} {agree:12.3f}")
+        rows.append(dict(file=f.name, seconds=len(y) / sr, tempo=tempo, path_p10=float(lo),
+                         path_p90=float(hi), clarity=clarity, librosa_tempo=lt,
+                         f_vs_librosa=agree, beats=len(beats), librosa_beats=len(lb),
+                         track_seconds=dt))
+        if clicks:
+            from rdkit_dance.audio import write_click_track
+            out = Path(clicks)
+            stem = f.name.split(".")[0][:40]
+            write_click_track(out / f"{stem}.ours.wav", f, beats, sr=44100)
+            write_click_track(out / f"{stem}.librosa.wav", f, lb, sr=44100)
+    print(f"refused: {refused} of {len(files)}" + (f"; click tracks in {clicks}" if clicks else ""))
+    return dict(refused=refused, recordings=rows)
+
+
+def run_refuse(cfg: BeatConfig) -> dict:
+    """Audio without a pulse: refused (with its clarity), and silence."""
+    from scipy.signal import lfilter
+    rng = np.random.default_rng(0)
+    cases = []
+    for dur in (5, 10, 30):
+        n = dur * SR
+        cases.append((f"white noise {dur} s", 0.3 * rng.standard_normal(n)))
+        pink = lfilter([0.049922035, -0.095993537, 0.050612699, -0.004408786],
+                       [1, -2.494956002, 2.017265875, -0.522189400], rng.standard_normal(n))
+        cases.append((f"pink noise {dur} s", 3 * pink))
+        brown = np.cumsum(rng.standard_normal(n))
+        cases.append((f"brown noise {dur} s", 0.5 * brown / np.abs(brown).max()))
+        for rate in (1, 3):
+            y = np.zeros(n)
+            for s in rng.uniform(0, dur - 0.01, int(rate * dur)):
+                y[int(s * SR):int(s * SR) + 200] += rng.standard_normal(200) * rng.uniform(0.1, 0.6)
+            cases.append((f"random clicks {rate}/s {dur} s", y))
+    cases.append(("silence 10 s", np.zeros(10 * SR)))
+    print(f"{'audio':26s} {'clarity':>7s}  result")
+    rows = []
+    for name, y in cases:
+        y = y.astype(np.float32)
+        env, _ = onset_envelope(y, SR, cfg)
+        c = beat_clarity(np.minimum(env, 2 * np.percentile(env, 99)), SR, cfg) \
+            if np.any(y) else 0.0
+        try:
+            tempo, beats = beat_track(y, SR, config=cfg, name=name)
+            result = f"beats ({len(beats)} at {tempo:.0f} BPM)"
+        except AudioError as exc:
+            result = "refused: " + str(exc).split("(", 1)[1].split(")")[0]
+        print(f"{name:26s} {c:7.2f}  {result}")
+        rows.append(dict(audio=name, clarity=c, refused=result.startswith("refused")))
+    noise = [r for r in rows if "noise" in r["audio"] or "silence" in r["audio"]]
+    clicks = [r for r in rows if "clicks" in r["audio"]]
+    print(f"refused: noise and silence {sum(r['refused'] for r in noise)} of {len(noise)}, "
+          f"random clicks {sum(r['refused'] for r in clicks)} of {len(clicks)}")
+    return dict(rows=rows)
 
 
 _CHILD = r"""
@@ -184,18 +353,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-fft", type=int, default=None)
     ap.add_argument("--start-bpm", type=float, default=None)
     ap.add_argument("--tempo-range", nargs=2, type=float, default=None)
+    ap.add_argument("--std-bpm", type=float, default=None)
+    ap.add_argument("--min-clarity", type=float, default=None)
     ap.add_argument("--long", type=float, default=None, metavar="MINUTES",
                     help="instead: time and memory of load_music on a file this long")
     ap.add_argument("--suffix", default=".flac", help="file type for --long")
     ap.add_argument("--keep-audio", type=float, default=600.0, help="load_music keep_audio")
     ap.add_argument("--folder", default=None, help="where --long writes its file")
     ap.add_argument("--json", default=None, help="also write the results here")
+    ap.add_argument("--sections", nargs="*", default=["grid", "corpus", "hard", "real", "refuse"],
+                    choices=["grid", "corpus", "hard", "real", "refuse"])
+    ap.add_argument("--corpus", default=None, metavar="DIR",
+                    help="score this corpus folder instead of a fresh default one")
+    ap.add_argument("--clicks", default=None, metavar="DIR",
+                    help="write click tracks of the real recordings here (ours and librosa's)")
     args = ap.parse_args(argv)
     if args.long:
         res = run_long(args.long, args.suffix, args.keep_audio, args.folder)
     else:
         changes = {k: v for k, v in dict(hop_length=args.hop, n_fft=args.n_fft,
-                                         start_bpm=args.start_bpm,
+                                         start_bpm=args.start_bpm, std_bpm=args.std_bpm,
+                                         min_clarity=args.min_clarity,
                                          tempo_range=tuple(args.tempo_range)
                                          if args.tempo_range else None).items()
                    if v is not None}
@@ -206,10 +384,25 @@ def main(argv: list[str] | None = None) -> int:
                       int(rng.integers(0, 10_000))) for _ in range(args.random)]
         else:
             cases = [(s, t, seed) for s in args.styles for t in args.tempos for seed in args.seeds]
-        rows = run_grid(cases, args.duration, cfg, args.window, args.skip,
-                        args.librosa_default)
-        label = "librosa.beat.beat_track defaults" if args.librosa_default else cfg
-        res = dict(summary=print_grid(rows, label), rows=rows)
+        res = {}
+        if "grid" in args.sections:
+            print("== grid: procedural tracks with known beats")
+            rows = run_grid(cases, args.duration, cfg, args.window, args.skip,
+                            args.librosa_default)
+            label = "librosa.beat.beat_track defaults" if args.librosa_default else cfg
+            res["grid"] = dict(summary=print_grid(rows, label), rows=rows)
+        if "corpus" in args.sections:
+            print("\n== corpus: rdkit-dance synth's sample corpus")
+            res["corpus"] = run_corpus(cfg, args.corpus)
+        if "hard" in args.sections:
+            print("\n== hard: triple metre with busy 8ths, tempo swinging +-15 %")
+            res["hard"] = run_hard(cfg)
+        if "real" in args.sections:
+            print("\n== real: shared recordings against librosa.beat.beat_track")
+            res["real"] = run_real(cfg, args.clicks)
+        if "refuse" in args.sections:
+            print("\n== refuse: audio without a pulse")
+            res["refuse"] = run_refuse(cfg)
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1))
     return 0

@@ -116,8 +116,8 @@ def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
     # deviation and trims beats weaker than half the RMS, so one spike of 10x the rest left
     # a single beat on noisy audio. Clip at twice the 99th percentile; clean beats sit
     # below that.
-    curve = tempo_curve(env, sr, config)
     env = np.minimum(env, np.float32(2.0 * float(np.percentile(env, 99))))
+    curve = tempo_curve(env, sr, config)
     fps_env = sr / config.hop_length
     # Zeros either side (2 s) keep the tracker's edge effects off the music: without them
     # its local score is cut off at the ends and it pulled the last beat ~0.1 s early on

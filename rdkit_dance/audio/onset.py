@@ -75,9 +75,9 @@ class BeatConfig:
     min_clarity : float
         Smallest :func:`~rdkit_dance.audio.tempo.beat_clarity` that counts as a beat (1 =
         no more regular than the same onsets shuffled); below it the audio has "no
-        detectable beat". Measured: white, pink and brown noise 0.3-1.14; the shared real
-        recordings 1.33 and up, procedural tracks 8-10 (``docs/music.md``;
-        ``rdkit-dance ... --min-clarity``).
+        detectable beat". Measured: white, pink and brown noise of 5-60 s 0.4-1.22, randomly
+        timed clicks up to 1.3; the shared real recordings 1.33 (a 5 s trumpet loop) to
+        3.5, procedural tracks 8-10 (``docs/music.md``; ``rdkit-dance ... --min-clarity``).
     clarity_surrogates : int
         Shuffled envelopes :func:`~rdkit_dance.audio.tempo.beat_clarity` compares with.
     min_onset : float
@@ -104,8 +104,8 @@ class BeatConfig:
     accent_power: float = 1.5
     tightness: float = 100.0
     floor_db: float = 80.0
-    min_clarity: float = 1.2
-    clarity_surrogates: int = 8
+    min_clarity: float = 1.25
+    clarity_surrogates: int = 12
     min_onset: float = 1.0
     log_gain: float | None = None
 

@@ -23,7 +23,7 @@ window and followed over time:
 
 :func:`beat_clarity` says how much more regular the onsets are along that path than the
 same onsets shuffled in 46 ms pieces (which keeps the loudness of every moment and destroys
-any pulse): about 1 for noise (0.3-1.14 measured), 1.3-10 for music (``docs/music.md``). :func:`pulse_clarity` is the older single-period measure, kept for
+any pulse): about 1 for noise (0.4-1.22 measured), 1.33-10 for music (``docs/music.md``). :func:`pulse_clarity` is the older single-period measure, kept for
 lessons.
 
 Not here: the onset envelope (:mod:`rdkit_dance.audio.onset`) and placing the beats
@@ -47,8 +47,8 @@ SEARCH_RANGE = (40.0, 240.0)
 # Windows whose autocorrelation is computed at once (memory: about 8 MB per batch).
 _BATCH = 512
 # Surrogate pieces for beat_clarity, envelope frames (4 x 11.6 ms = 46 ms, about one onset's
-# flux): far shorter than the fastest beat (250 ms at 240 BPM). Measured against 8 and 16
-# frames, it separated noise from real music best (docs/music.md).
+# flux): far shorter than the fastest beat (250 ms at 240 BPM). Of 4, 8 and 16 frames it
+# kept the shared real recordings furthest above noise (docs/music.md).
 _CHUNK = 4
 # Surrogates look at no more than this much envelope (seconds): their level is steady, and
 # an hour of envelope would cost 8 more tempo paths.
@@ -269,8 +269,8 @@ def beat_clarity(env: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG,
     Returns
     -------
     float
-        About 1 for noise (0.3-1.14 measured for white, pink and brown noise of 3-30 s);
-        1.3 and up for the real recordings, 8-10 for drum machines (``docs/music.md``).
+        About 1 for noise (0.4-1.22 measured for white, pink and brown noise of 5-60 s);
+        1.33 and up for the real recordings, 8-10 for drum machines (``docs/music.md``).
         0 for an envelope without any change.
     """
     fps = _fps(sr, config)
