@@ -31,8 +31,7 @@ import numpy as np
 
 from rdkit_dance import Dance
 from rdkit_dance.aist import load_aist_pkl
-from rdkit_dance.bvh import positions_to_rotations, read_bvh, write_bvh
-from rdkit_dance.bvh.write import _fit_offsets
+from rdkit_dance.bvh import parse_bvh, positions_to_rotations, read_bvh, write_bvh
 from rdkit_dance.skeleton import (JOINT_NAMES, PARENTS, bone_lengths, forward_kinematics,
                                   matrix_to_axis_angle)
 
@@ -65,7 +64,8 @@ def round_trip(name: str, dance: Dance, folder: Path) -> dict:
         back = read_bvh(path).joints
     t2 = time.perf_counter()
     P = dance.joints.astype(np.float64)
-    off = _fit_offsets(P)
+    written = parse_bvh(path)  # the rest offsets the writer chose, as written
+    off = np.stack([written.offsets[written.names.index(n)] for n in JOINT_NAMES])
     _, local = positions_to_rotations(P, off)
     fk = forward_kinematics(matrix_to_axis_angle(local), P[:, 0], offsets=off,
                             root_rest=np.zeros(3))
