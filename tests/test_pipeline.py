@@ -5,6 +5,7 @@ the quality, is under test here; the shipped bundle and its figures are in docs/
 """
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -102,8 +103,9 @@ def test_long_music_decodes_in_chunks(bundle):
     n_top = 70
     top = rng.integers(0, tok.k_top, n_top)
     bottom = rng.integers(0, tok.k_bottom, 4 * n_top)
-    full = decode_codes(tok, top, bottom, 16 * n_top, chunk_top=10_000)
-    chunked = decode_codes(tok, top, bottom, 16 * n_top, chunk_top=16, margin_top=8)
+    full = tok.decode_chunked(top, bottom, np.zeros(3), 16 * n_top, chunk_top=10_000)
+    chunked = tok.decode_chunked(top, bottom, np.zeros(3), 16 * n_top, chunk_top=16,
+                                 margin_top=8)
     # the decoder's receptive field is inside the margin: chunking changes nothing visible
     assert np.abs(full - chunked).max() < 1e-3
 
@@ -117,7 +119,7 @@ def test_helpers():
     assert out[..., 1].min() >= 0 and out[:140, 0, 1].max() < 0.05
     assert out[155, 0, 1] > 0.2  # the jump stays a jump
     assert parse_pin("3:1,2") == (3, (1, 2))
-    with pytest.raises(ValueError, match="expected BEAT:TOP,BOTTOM"):
+    with pytest.raises(argparse.ArgumentTypeError, match="expected BEAT:TOP,BOTTOM"):
         parse_pin("3-1")
 
 
@@ -220,3 +222,54 @@ def test_cli_demo_and_render(bundle_dir, tmp_path, monkeypatch):
     assert (tmp_path / "x.gif").stat().st_size > 1000
     r = _cli("render", tmp_path / "missing.npz", "--quiet")
     assert r.returncode == 2 and "no such file" in r.stderr
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--seed", "-1"], "a seed is an integer from 0 to 2**63 - 1"),
+    (["--seed", "9223372036854775808"], "a seed is an integer from 0 to 2**63 - 1"),
+    (["--seed", "x"], "is not an integer"),
+    (["--max-duration", "-1"], "must be a number greater than 0"),
+    (["--max-duration", "nan"], "must be a number greater than 0"),
+    (["--temperature", "0"], "must be a number greater than 0"),
+    (["--pin", "3-1"], "expected BEAT:TOP,BOTTOM"),
+])
+def test_cli_arguments_checked_before_any_work(args, expected, music, tmp_path):
+    # Refused by the parser: one line, exit 2, in well under a second of work, nothing written.
+    r = _cli("generate", music, "--out", tmp_path / "d.npz", *args)
+    err = r.stderr.strip()
+    assert r.returncode == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith("rdkit-dance generate: error:") and expected in err, err
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_outputs_checked_before_any_work(music, bundle_dir, tmp_path):
+    (tmp_path / "taken").mkdir()
+    r = _cli("generate", music, "--out", tmp_path / "taken", "--models", bundle_dir)
+    assert r.returncode == 2 and "must end in .npz" in r.stderr
+    (tmp_path / "x.npz").mkdir()
+    r = _cli("generate", music, "--out", tmp_path / "x.npz", "--models", bundle_dir)
+    assert r.returncode == 2 and "is a folder; give a file name" in r.stderr
+    assert not list(tmp_path.rglob("*.tmp"))
+    r = _cli("generate", tmp_path, "--out", tmp_path / "d.npz", "--models", bundle_dir)
+    assert r.returncode == 2 and "is a folder, not a music file" in r.stderr
+    # --video in a folder that does not exist yet: made up front like --out's and --bvh's
+    r = _cli("generate", music, "--out", tmp_path / "a" / "d.npz", "--video",
+             tmp_path / "b" / "d.mp4", "--models", bundle_dir, "--max-duration", "3", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "a" / "d.npz").is_file() and (tmp_path / "b" / "d.mp4").is_file()
+
+
+def test_render_finds_music_beside_the_dance(bundle_dir, music, tmp_path):
+    # A dance whose music path is relative to the dance file's own folder.
+    import shutil
+    d = generate(music, bundle=bundle_dir, max_duration=3)
+    folder = tmp_path / "dances"
+    folder.mkdir()
+    shutil.copy(music, folder / "track.wav")
+    d.replace(music="track.wav").save(folder / "d.npz")
+    r = _cli("render", folder / "d.npz", "--video", tmp_path / "v.mp4", "--width", "160",
+             "--height", "128", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "was not found" not in r.stdout
+    from rdkit_dance.animate import probe_streams
+    assert probe_streams(tmp_path / "v.mp4")["audio"]
