@@ -302,7 +302,9 @@ def load_dance(path: str | Path, fps: float | None = None, num_joints: int | Non
         dance = load_aist_pkl(path, **kwargs)
     elif ext == ".bvh":
         from .bvh import read_bvh
-        dance = read_bvh(path, **kwargs)
+        # read_bvh resamples itself, checking the resampled length before its forward
+        # kinematics allocate anything.
+        dance, fps = read_bvh(path, fps=fps, **kwargs), None
     else:
         raise FormatError(f"{path}: unknown dance format {ext!r} (use .npz, .pkl or .bvh)")
     if num_joints is not None and dance.num_joints != num_joints:
