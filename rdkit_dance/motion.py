@@ -142,7 +142,9 @@ def check_plausible(joints: np.ndarray, name: str = "joints", stacklevel: int = 
         hint = (f"if it is in {unit}, multiply the joints by {f:g} ({extent * f:.2f} m)"
                 if lo <= extent * f <= hi else "check its units")
     else:
-        f = 10.0 ** round(float(np.log10(1.7 / extent)))
+        k = float(np.log10(1.7 / extent))
+        fits = [10.0 ** e for e in (np.floor(k), np.ceil(k)) if lo <= extent * 10.0 ** e <= hi]
+        f = min(fits or [10.0 ** np.round(k)], key=lambda f: abs(np.log(extent * f / 1.7)))
         hint = f"was it scaled down? x {f:g} would make it {extent * f:.2f} m"
     warnings.warn(f"{name}: the figure spans {extent:.3g} m per frame (a person spans "
                   f"{lo:g}-{hi:g} m): probably not metres; {hint}", PlausibilityWarning,
