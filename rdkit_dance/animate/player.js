@@ -88,7 +88,7 @@ function render({ model, el }) {
   slider.className = "rdp-slider";
   slider.min = 0;
   slider.max = T - 1;
-  slider.step = 1;
+  slider.step = step; // the frames play shows, all pre-rendered: scrubbing never waits long
   slider.value = model.get("frame");
   const clock = document.createElement("span");
   clock.className = "rdp-clock";
@@ -177,8 +177,9 @@ function render({ model, el }) {
   }
 
   const onFrame = (msg) => {
-    status.textContent = msg.rendered < msg.total ? `  rendering ${msg.rendered}/${msg.total}` : "";
+    status.textContent = msg.rendered < msg.total ? `rendering ${msg.rendered}/${msg.total} frames` : "";
     el.dataset.rendered = msg.rendered;
+    el.dataset.total = msg.total;
     if (msg.frame === target) show(target);
   };
   store.listeners.add(onFrame);
@@ -230,7 +231,7 @@ function render({ model, el }) {
       const p = audio.play();
       if (p && p.catch) {
         p.catch((err) => { // the browser refused sound: play on the wall clock instead
-          status.textContent = `  (music blocked by the browser: ${err.name})`;
+          status.textContent = `music blocked by the browser (${err.name})`;
           audio = null;
           startFrame = target;
           t0 = now();
