@@ -1,7 +1,7 @@
 """Walking the transition graph: one key motion per beat of new music.
 
 Part of :mod:`rdkit_dance.graph` (import from there). Beyond the paper's plain random walk
-(SPEC section 4): a seed, temperature, genre-restricted walks, no immediate repeats, dead ends
+(docs/graph.md, "Walks"): a seed, temperature, genre-restricted walks, no immediate repeats, dead ends
 that restart or jump to the nearest node in code space, and key motions pinned to beats.
 """
 from __future__ import annotations
@@ -185,7 +185,7 @@ def walk(graph: TransitionGraph, n_beats: int, seed: int | None = 0, temperature
          genre: str | None = None, no_repeat: bool = True, start: Any = None,
          pinned: Mapping[int, Any] | None = None, dead_end: str = "nearest",
          code_vectors: Callable[[KeyMotion], np.ndarray] | None = None) -> Walk:
-    """Random-walk the graph: one key motion per beat (paper 2.2, SPEC section 4).
+    """Random-walk the graph: one key motion per beat (paper 2.2; docs/graph.md, "Walks").
 
     Parameters
     ----------
