@@ -1,4 +1,4 @@
-"""Corpus folders: a ``corpus.json`` manifest beside dance and music files (SPEC section 8).
+"""Corpus folders: a ``corpus.json`` manifest beside dance and music files (docs/corpus.md, "The corpus folder").
 
 ::
 
@@ -260,7 +260,7 @@ def build_aist_corpus(aist_root: str | Path, out_dir: str | Path,
                       music_dir: str | Path | None = None, on_floor: bool = True,
                       test_fraction: float = 0.2, seed: int = 0, progress: bool = False,
                       ) -> Path:
-    """Make a corpus folder (SPEC section 8) from an AIST++ download.
+    """Make a corpus folder (docs/corpus.md, "The corpus folder") from an AIST++ download.
 
     Converts every ``motions/*.pkl`` under ``aist_root`` (skipping ``ignore_list.txt``) to
     our ``.npz`` in ``out_dir/dances/`` (60 fps, metres, y-up, on the floor unless
