@@ -1,6 +1,6 @@
 """BVH motion files: read any skeleton onto SMPL-24, write SMPL-24 with per-bone rotations.
 
-Reading (SPEC section 2, "Readers"): :func:`parse_bvh` turns the text into a hierarchy and a
+Reading (docs/data.md, section 3): :func:`parse_bvh` turns the text into a hierarchy and a
 channel table (any channel order, rotation and position channels on any joint, End Sites, any
 frame time); :func:`bvh_forward_kinematics` gives world positions of every joint and End Site;
 :func:`read_bvh` maps the skeleton onto SMPL-24 by joint names (CMU/Daz, Mixamo, CMU ASF,
@@ -8,7 +8,7 @@ SMPL names and our own writer's names), fills SMPL joints the source lacks
 (:func:`complete_smpl24`), turns it y-up, scales it to metres and returns a
 :class:`~rdkit_dance.motion.Dance`.
 
-Writing (SPEC section 2, "Writers"): :func:`write_bvh` puts joint positions on the SMPL-24
+Writing (docs/data.md, section 4): :func:`write_bvh` puts joint positions on the SMPL-24
 hierarchy as per-bone rotations (:func:`positions_to_rotations`, an analytic inverse
 kinematics), so Blender, Maya and Unity importers get a normal skinned-skeleton animation.
 
