@@ -372,7 +372,7 @@ def plot_dance_frames(dances: Any, frames: Sequence[int], titles: Sequence[str] 
 
 
 # ---------------------------------------------------------------------------------------------
-# Beats against motion speed (SPEC section 6: dance beats are minima of mean joint speed)
+# Beats against motion speed (docs/metrics.md: dance beats are minima of mean joint speed)
 # ---------------------------------------------------------------------------------------------
 
 def mean_joint_speed(joints: Any, fps: float = FPS, sigma: float = 5.0) -> np.ndarray:
@@ -380,7 +380,7 @@ def mean_joint_speed(joints: Any, fps: float = FPS, sigma: float = 5.0) -> np.nd
 
     As in the Beat Align Score reference code (AIST++ API / Bailando ``calc_db``):
     ``speed[t] = mean_j |p_j[t+1] - p_j[t]|`` (times ``fps`` for m/s), smoothed with a
-    gaussian of ``sigma`` frames (SPEC section 6: sigma = 5). This is the curve of
+    gaussian of ``sigma`` frames (docs/metrics.md: sigma = 5). This is the curve of
     :func:`rdkit_dance.metrics.motion_beats` (the metric's reference transcription) in m/s and
     at the dance's own frame rate, for drawing; at 60 fps the two give the same minima
     (``tests/test_viz.py``).
@@ -426,7 +426,7 @@ def plot_beats_vs_speed(joints: Any, music_beat_frames: Sequence[int] | None, fp
                         sigma: float = 5.0, units: str = "seconds", title: str | None = None):
     """Mean joint speed over time with the music beats and the motion beats.
 
-    The diagnostic behind the Beat Align Score (paper eq. 7, SPEC section 6): motion beats
+    The diagnostic behind the Beat Align Score (paper eq. 7, docs/metrics.md): motion beats
     are the minima of the smoothed mean joint speed; a dance on the beat has them near the
     music beats.
 
@@ -443,7 +443,7 @@ def plot_beats_vs_speed(joints: Any, music_beat_frames: Sequence[int] | None, fp
         (:func:`speed_minima` of :func:`mean_joint_speed`).
     ax : matplotlib Axes, optional
     sigma : float
-        Gaussian smoothing of the speed, frames (5 as in SPEC section 6).
+        Gaussian smoothing of the speed, frames (5 as in docs/metrics.md).
     units : {'seconds', 'frames'}
         Time axis.
     title : str, optional
