@@ -3,9 +3,9 @@
 A :class:`Dance` holds ``joints`` (T, J, 3) in metres, y-up, at ``fps`` frames per second,
 plus what the pipeline knows about it: the music it goes with, the music beats as motion
 frames (``beat_frames``), where key motions sit (``key_frames``), the tokenizer codes, genre
-and seed. It is the unit every stage reads and writes (SPEC section 8).
+and seed. It is the unit every stage reads and writes (docs/data.md, section 1).
 
-Root handling (SPEC section 3): the tokenizer eats root-relative joints (root position
+Root handling (paper 2.1; docs/tokenizer.md): the tokenizer eats root-relative joints (root position
 subtracted per frame) plus the root velocity in m/s; :func:`to_root_relative` and
 :func:`from_root_relative` go there and back exactly.
 """
@@ -215,7 +215,7 @@ def resample_joints(joints: np.ndarray, fps_in: float, fps_out: float = FPS) -> 
 
 
 def to_root_relative(joints: np.ndarray, fps: float = FPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split motion into root-relative joints and root velocity (SPEC section 3).
+    """Split motion into root-relative joints and root velocity (paper 2.1; docs/tokenizer.md).
 
     Returns
     -------
@@ -439,7 +439,7 @@ class Dance:
 
     # -- files -------------------------------------------------------------------------------
     def save(self, path: str | Path, **kwargs: Any) -> Path:
-        """Write ``.npz`` (our format, SPEC section 8) or ``.bvh`` by the file extension."""
+        """Write ``.npz`` (our format, docs/data.md section 1) or ``.bvh`` by the file extension."""
         return _IO["save"](self, path, **kwargs)
 
     @classmethod
