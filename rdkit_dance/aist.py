@@ -1,4 +1,4 @@
-"""AIST++ motion files: safe pickle loading, names, and corpus building (SPEC sections 2, 8).
+"""AIST++ motion files: safe pickle loading, names, and corpus building (docs/data.md, section 2).
 
 AIST++ (Li et al., "AI Choreographer", ICCV 2021; google.github.io/aistplusplus_dataset)
 ships one pickle per sequence:
