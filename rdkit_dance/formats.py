@@ -20,7 +20,7 @@ from .motion import Dance, check_plausible, register_io, validate_joints
 __all__ = ["load_dance", "save_dance", "load_npz", "save_npz", "FormatError",
            "NPZ_FORMAT_VERSION"]
 
-#: Version of our ``.npz`` layout (SPEC section 8); bumped only with a reader for the old one.
+#: Version of our ``.npz`` layout (docs/data.md, section 1); bumped only with a reader for the old one.
 NPZ_FORMAT_VERSION = 1
 
 
@@ -31,7 +31,7 @@ _KEYS = ("joints", "fps", "format_version", "seed", "meta") + _INT_FIELDS + _STR
 
 
 def save_npz(dance: Dance, path: str | Path) -> Path:
-    """Write a dance as ``.npz`` (SPEC section 8) atomically.
+    """Write a dance as ``.npz`` (docs/data.md, section 1) atomically.
 
     The archive goes to a temporary file beside ``path`` that is renamed over it when
     complete (:func:`rdkit_dance.fileio.atomic_write`); on any failure nothing is left.
