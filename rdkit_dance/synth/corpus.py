@@ -249,7 +249,7 @@ def _cmd_synth(args) -> int:
 
 
 def register_cli(subparsers) -> None:
-    """Add ``rdkit-dance synth`` (make the sample corpus, SPEC section 8)."""
+    """Add ``rdkit-dance synth`` (make the sample corpus, docs/corpus.md)."""
     p = subparsers.add_parser(
         "synth", help="make a procedural sample corpus (music + dances + corpus.json)",
         description="Write procedural music with known beats and procedural dances in the "
