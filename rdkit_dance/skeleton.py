@@ -3,7 +3,7 @@
 Joint names, parents, rest offsets and the rest pose are facts of the SMPL body model (zero
 shape, y-up, metres) as published in Stanford-TML/EDGE ``vis.py`` (MIT licence); the pelvis
 rest position is the one for which the rest joints reproduce the body constants used by the
-AIST++ API geometric features. Forward kinematics follows SPEC section 2::
+AIST++ API geometric features. Forward kinematics (docs/glossary.md, "forward kinematics")::
 
     p_root = trans + pelvis_rest
     R_world(k) = R_world(parent) @ R_local(k)
@@ -210,7 +210,7 @@ def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
 def forward_kinematics(poses: np.ndarray, trans: np.ndarray | None = None,
                        offsets: np.ndarray = OFFSETS, parents=PARENTS,
                        root_rest: np.ndarray = PELVIS_REST) -> np.ndarray:
-    """Joint positions from SMPL axis-angle poses (SPEC section 2).
+    """Joint positions from SMPL axis-angle poses (docs/glossary.md, "forward kinematics").
 
     Parameters
     ----------
