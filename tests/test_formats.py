@@ -308,3 +308,31 @@ except OSError as exc:
     assert "OSError: [Errno 27] File too large: " in out.stdout, out.stderr
     assert str(tmp_path / "full.npz") in out.stdout
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("patch,message", [
+    ("compression", r"not a readable \.npz dance \(NotImplementedError: That compression method "
+                    r"is not supported\)"),
+    ("encrypted", r"not a readable \.npz dance \(RuntimeError: File .*joints\.npy.* is "
+                  r"encrypted"),
+])
+def test_unreadable_zip_members(tmp_path, patch, message):
+    """An unknown compression method or an encrypted member (zipfile raises
+    NotImplementedError / RuntimeError) is a FormatError naming the file."""
+    import struct
+    import zipfile
+    path = tmp_path / "p.npz"
+    np.savez(path, joints=_dance().joints)
+    raw = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as z:
+        local = z.getinfo("joints.npy").header_offset
+    central = raw.index(b"PK\x01\x02")
+    if patch == "compression":
+        raw[local + 8:local + 10] = raw[central + 10:central + 12] = struct.pack("<H", 99)
+    else:
+        raw[local + 6] |= 1
+        raw[central + 8] |= 1
+    path.write_bytes(bytes(raw))
+    with pytest.raises(FormatError, match=message) as info:
+        load_dance(path)
+    assert str(info.value).startswith(f"{path}: ")
