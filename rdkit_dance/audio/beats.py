@@ -193,7 +193,7 @@ def beat_track(y: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG,
 
 
 def beat_frames(beat_times: np.ndarray, fps: float = 60.0) -> np.ndarray:
-    """Beat times (seconds) as motion frames: ``round(fps * t)``, int64 (paper 2.2; docs/music.md)."""
+    """Beat times (seconds) as motion frames: ``round(fps * t)``, int64 (docs/music.md)."""
     t = np.asarray(beat_times, dtype=np.float64)
     return np.round(t * fps).astype(np.int64)
 
