@@ -258,7 +258,7 @@ def read_bvh(path: str | Path, fps: float | None = None, scale: Any = "auto",
     ----------
     path : str or Path
     fps : float, optional
-        Resample to this rate (e.g. 60, the canonical rate: docs/data.md); the file's own rate otherwise.
+        Resample to this rate (e.g. 60, docs/data.md); the file's own rate otherwise.
     scale : 'auto', 'units', 'smpl' or float
         ``'units'``: detect the units (m, cm, mm, inches) from the figure's size and convert
         to metres. ``'auto'`` (default): the same, then if the figure is not adult-sized
