@@ -20,7 +20,7 @@ from .motion import Dance, check_plausible, register_io, validate_joints
 __all__ = ["load_dance", "save_dance", "load_npz", "save_npz", "FormatError",
            "NPZ_FORMAT_VERSION"]
 
-#: Version of our ``.npz`` layout (docs/data.md, section 1); bumped only with a reader for the old one.
+#: Version of our ``.npz`` layout (docs/data.md, 1); bumped only with a reader for the old one.
 NPZ_FORMAT_VERSION = 1
 
 
