@@ -8,7 +8,7 @@ each beat frame ``f`` (60 fps) gives a *key motion*::
 (clamped at the clip's end). Nodes of a directed graph are key motions; an edge a -> b means b
 followed a at the next beat of some dance, with ``weight`` = how often and ``prob`` =
 weight / out-weight of a. Generation random-walks this graph, one key motion per beat of the
-new music. Beyond the paper's plain walk (docs/graph.md, "Walks"): a seed, temperature, genre-restricted
+new music. Beyond the paper's plain walk (docs/graph.md): a seed, temperature, genre-restricted
 walks, no immediate repeats, dead ends that restart or jump to the nearest node in code space,
 and key motions pinned to chosen beats.
 
