@@ -1,7 +1,7 @@
 """Walking the transition graph: one key motion per beat of new music.
 
 Part of :mod:`rdkit_dance.graph` (import from there). Beyond the paper's plain random walk
-(docs/graph.md, "Walks"): a seed, temperature, genre-restricted walks, no immediate repeats, dead ends
+(docs/graph.md): a seed, temperature, genre-restricted walks, no immediate repeats, dead ends
 that restart or jump to the nearest node in code space, and key motions pinned to beats.
 """
 from __future__ import annotations
