@@ -1,0 +1,30 @@
+"""Corpus folders: what every training command reads, and the commands that make them.
+
+A corpus folder is a ``corpus.json`` manifest beside dance and music files (docs/data.md,
+"The corpus folder"). In the order the data flows:
+
+- :mod:`.core`: :class:`Clip`, :class:`Corpus`, :func:`load_corpus`, :func:`write_corpus`,
+  :func:`samples_dir`, :func:`sample_corpus_path` (the shipped sample corpus);
+- :mod:`.aist`: :func:`build_aist_corpus` and ``rdkit-dance aist-corpus`` (an AIST++ download);
+
+``import rdkit_dance.datasets`` is light: the readers, librosa and torch are imported inside
+the functions that use them.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from ..errors import CorpusError
+from .aist import build_aist_corpus
+from .aist import register_cli as _register_aist
+from .core import (MANIFEST, Clip, Corpus, load_corpus, manifest_problems, problems_message,
+                   sample_corpus_path, samples_dir, write_corpus)
+
+__all__ = ["Clip", "Corpus", "load_corpus", "write_corpus", "CorpusError", "build_aist_corpus",
+           "sample_corpus_path", "samples_dir", "MANIFEST", "manifest_problems",
+           "problems_message", "register_cli"]
+
+
+def register_cli(subparsers: Any) -> None:
+    """Add the corpus-building commands: ``aist-corpus``."""
+    _register_aist(subparsers)
