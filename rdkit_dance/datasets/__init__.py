@@ -6,6 +6,8 @@ A corpus folder is a ``corpus.json`` manifest beside dance and music files (docs
 - :mod:`.core`: :class:`Clip`, :class:`Corpus`, :func:`load_corpus`, :func:`write_corpus`,
   :func:`samples_dir`, :func:`sample_corpus_path` (the shipped sample corpus);
 - :mod:`.aist`: :func:`build_aist_corpus` and ``rdkit-dance aist-corpus`` (an AIST++ download);
+- :mod:`.bvh`: :func:`build_bvh_corpus` and ``rdkit-dance bvh-corpus`` (a folder of BVH files,
+  any skeleton, music matched by name);
 
 ``import rdkit_dance.datasets`` is light: the readers, librosa and torch are imported inside
 the functions that use them.
@@ -17,14 +19,18 @@ from typing import Any
 from ..errors import CorpusError
 from .aist import build_aist_corpus
 from .aist import register_cli as _register_aist
+from .bvh import build_bvh_corpus, match_key
+from .bvh import register_cli as _register_bvh
 from .core import (MANIFEST, Clip, Corpus, load_corpus, manifest_problems, problems_message,
                    sample_corpus_path, samples_dir, write_corpus)
 
 __all__ = ["Clip", "Corpus", "load_corpus", "write_corpus", "CorpusError", "build_aist_corpus",
+           "build_bvh_corpus", "match_key",
            "sample_corpus_path", "samples_dir", "MANIFEST", "manifest_problems",
            "problems_message", "register_cli"]
 
 
 def register_cli(subparsers: Any) -> None:
-    """Add the corpus-building commands: ``aist-corpus``."""
+    """Add the corpus-building commands: ``aist-corpus`` and ``bvh-corpus``."""
     _register_aist(subparsers)
+    _register_bvh(subparsers)

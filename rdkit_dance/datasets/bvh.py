@@ -1,0 +1,310 @@
+"""A corpus folder from a folder of BVH files: :func:`build_bvh_corpus` and ``rdkit-dance
+bvh-corpus``.
+
+Any skeleton :func:`rdkit_dance.bvh.read_bvh` maps (CMU/Daz, Mixamo, CMU ASF, SMPL names and
+our own writer's) is converted to SMPL-24 ``.npz`` dances at 60 fps, metres, y-up, on the
+floor; each is paired with a music file whose name matches (case, spaces, underscores and
+hyphens do not matter: ``Salsa 01.wav`` goes with ``salsa_01.bvh``) or with one recording for
+all; the genre comes from a mapping, an option or the folder the file is in; the train/test
+split never puts one music in both. Clips need no beat times: training finds them
+(:mod:`.beats`). AIST++ downloads are :mod:`.aist`'s.
+"""
+from __future__ import annotations
+
+import random
+import re
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ..errors import CorpusError, FormatError, MotionError
+from ..skeleton import FPS
+from .core import Clip, load_corpus, write_corpus
+
+__all__ = ["build_bvh_corpus", "match_key", "MUSIC_SUFFIXES", "register_cli"]
+
+#: Audio files a music folder is searched for (the formats rdkit_dance.audio reads).
+MUSIC_SUFFIXES = (".wav", ".mp3", ".ogg", ".flac", ".m4a", ".aac", ".opus")
+
+
+def match_key(name: str) -> str:
+    """The key music and motion files are matched by: the name without its suffixes, lower
+    case, without spaces, underscores, hyphens and dots (``'Salsa 01.hq.ogg'`` and
+    ``'salsa_01.bvh'`` both give ``'salsa01'``)."""
+    stem = Path(name).name
+    while Path(stem).suffix.lower() in MUSIC_SUFFIXES + (".bvh", ".hq"):
+        stem = Path(stem).stem
+    return re.sub(r"[\s_\-.]+", "", stem).lower()
+
+
+def _music_table(music: Path) -> tuple[dict[str, Path], dict[str, list[Path]]]:
+    """{key: file} of a music folder, and the keys several files share (ambiguous)."""
+    table: dict[str, list[Path]] = {}
+    for f in sorted(music.rglob("*")):
+        if f.is_file() and f.suffix.lower() in MUSIC_SUFFIXES:
+            table.setdefault(match_key(f.name), []).append(f)
+    return ({k: v[0] for k, v in table.items() if len(v) == 1},
+            {k: v for k, v in table.items() if len(v) > 1})
+
+
+def _genre_of(f: Path, root: Path, genre: str | None, genres: Mapping[str, str] | None
+              ) -> str:
+    """The mapping (by file name, stem or match key), else the option, else the folder the
+    file is in (the BVH folder's own name for files at its top)."""
+    if genres:
+        rel = f.relative_to(root).as_posix()
+        for k in (rel, f.name, f.stem, match_key(f.name)):
+            if k in genres:
+                return str(genres[k])
+        keyed = {match_key(str(k)): v for k, v in genres.items()}
+        if match_key(f.name) in keyed:
+            return str(keyed[match_key(f.name)])
+    if genre:
+        return genre
+    return f.parent.name if f.parent != root else root.resolve().name
+
+
+def _split(clips: list[Clip], test: Sequence[str] | None, test_fraction: float, seed: int
+           ) -> str:
+    """Set each clip's split; returns how it was made (for ``corpus.json``).
+
+    Clips sharing a music file form one group (a clip without music is its own group); per
+    genre, ``test_fraction`` of the groups go to test (at least one when a genre has two or
+    more), so no music is in both splits. ``test`` names the test clips instead.
+    """
+    def group(c: Clip) -> str:
+        return f"music:{c.music.resolve()}" if c.music is not None else f"clip:{c.name}"
+
+    if test:
+        names = {c.name for c in clips}
+        unknown = sorted(set(test) - names)
+        if unknown:
+            raise CorpusError(f"--test {' '.join(unknown)}: no such clip (clips: "
+                              f"{', '.join(sorted(names))})")
+        for c in clips:
+            c.split = "test" if c.name in test else "train"
+        shared = {group(c) for c in clips if c.split == "test"} & \
+            {group(c) for c in clips if c.split == "train"}
+        how = f"given: test = {', '.join(sorted(test))}"
+        return how + ("; NOT music-disjoint (a test clip shares its music with training)"
+                      if shared else "; music-disjoint")
+    rng = random.Random(seed)
+    by_genre: dict[str, list[str]] = {}
+    for c in clips:
+        g = group(c)
+        if g not in by_genre.setdefault(c.genre, []):
+            by_genre[c.genre].append(g)
+    test_groups = set()
+    for genre, groups in sorted(by_genre.items()):
+        groups = sorted(groups)
+        n_test = max(1, round(test_fraction * len(groups))) if len(groups) >= 2 else 0
+        test_groups.update(rng.sample(groups, n_test))
+    for c in clips:
+        c.split = "test" if group(c) in test_groups else "train"
+    return (f"music-disjoint, {test_fraction:g} of each genre's music (or clips without music) "
+            f"to test, seed {seed}")
+
+
+def build_bvh_corpus(bvh_dir: str | Path, out_dir: str | Path,
+                     music_dir: str | Path | None = None, genre: str | None = None,
+                     genres: Mapping[str, str] | None = None, test: Sequence[str] | None = None,
+                     test_fraction: float = 0.2, seed: int = 0, scale: Any = "auto",
+                     on_floor: bool = True, progress: bool = False) -> Path:
+    """Make a corpus folder (docs/data.md, "The corpus folder") from a folder of BVH files.
+
+    Every ``*.bvh`` under ``bvh_dir`` (sub-folders included) is read with
+    :func:`rdkit_dance.bvh.read_bvh` (mapped onto SMPL-24 by joint names, resampled to
+    60 fps, scaled to metres), put on the floor (lowest joint at y = 0, one shift per clip)
+    and saved as ``out_dir/dances/<name>.npz``; ``out_dir/corpus.json`` lists them.
+
+    Parameters
+    ----------
+    bvh_dir : str or Path
+        The folder of BVH files.
+    out_dir : str or Path
+        Where the corpus goes (made if needed).
+    music_dir : str or Path, optional
+        A folder of music (wav, mp3, ogg, flac, ...), matched to each BVH by
+        :func:`match_key` of the names, or one audio file used for every clip. Clips with
+        no match get no music; training then takes key frames from the motion's own beats
+        (docs/data.md). The music is referenced where it is, not copied.
+    genre : str, optional
+        The genre of every clip without one in ``genres``. Default: the name of the
+        sub-folder a file is in (``salsa/01.bvh`` -> ``salsa``), for files at the top the
+        BVH folder's own name.
+    genres : dict, optional
+        ``{file name, stem or match key: genre}``.
+    test : sequence of str, optional
+        Names (file stems) of the clips to hold out; default: a music-disjoint split by
+        ``test_fraction`` and ``seed`` (clips sharing a music file stay together).
+    test_fraction : float
+        Share of each genre's music files (or music-less clips) held out, in [0, 1).
+    seed : int
+        Seed of that split.
+    scale : 'auto', 'units', 'smpl' or float
+        How :func:`~rdkit_dance.bvh.read_bvh` scales the figure (default: detect the units,
+        then resize to SMPL size if the dancer is not adult-sized, with a warning).
+    on_floor : bool
+        Shift each clip so its lowest joint touches y = 0.
+    progress : bool
+        Show a tqdm bar.
+
+    Returns
+    -------
+    Path
+        ``out_dir/corpus.json``. Its top level records the source, the split used, the files
+        skipped (with the reason) and the clips without music; clip extras the source file,
+        skeleton, frame rate and scale, ``n_frames`` and ``fps``.
+
+    Raises
+    ------
+    CorpusError
+        ``bvh_dir`` or ``music_dir`` missing, no ``.bvh`` file, a ``test`` name that is no
+        clip, ``test_fraction`` outside [0, 1), or no file could be read (every reason
+        listed).
+    """
+    from ..bvh import read_bvh
+    from ..formats import save_npz
+
+    root = Path(bvh_dir)
+    if not root.is_dir():
+        raise CorpusError(f"{root}: no such folder (a folder of .bvh files)")
+    files = sorted(f for f in root.rglob("*") if f.is_file() and f.suffix.lower() == ".bvh")
+    if not files:
+        raise CorpusError(f"{root}: no .bvh files in it or its sub-folders")
+    if not 0.0 <= float(test_fraction) < 1.0:
+        raise CorpusError(f"test_fraction must be in [0, 1), got {test_fraction!r}")
+    one_music: Path | None = None
+    table: dict[str, Path] = {}
+    ambiguous: dict[str, list[Path]] = {}
+    if music_dir is not None:
+        music = Path(music_dir)
+        if music.is_file():
+            one_music = music
+        elif music.is_dir():
+            table, ambiguous = _music_table(music)
+        else:
+            raise CorpusError(f"{music}: no such music folder or file")
+
+    out = Path(out_dir)
+    (out / "dances").mkdir(parents=True, exist_ok=True)
+    stems = [f.stem for f in files]
+    clips: list[Clip] = []
+    skipped: list[dict[str, str]] = []
+    no_music: list[str] = []
+    it: Any = files
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(files, desc="BVH files", unit="file")
+    for f in it:
+        rel = f.relative_to(root)
+        # Names are file stems; two files of the same stem in different folders keep their
+        # folder in the name.
+        name = f.stem if stems.count(f.stem) == 1 else "_".join(rel.with_suffix("").parts)
+        try:
+            dance = read_bvh(f, fps=FPS, scale=scale)
+            if on_floor:
+                dance = dance.on_floor()
+        except (FormatError, MotionError, OSError) as exc:
+            skipped.append({"file": rel.as_posix(), "reason": str(exc)})
+            continue
+        key = match_key(f.name)
+        wav = one_music if one_music is not None else table.get(key)
+        if wav is None and music_dir is not None:
+            no_music.append(name if key not in ambiguous else
+                            f"{name} (several music files match: "
+                            f"{', '.join(p.name for p in ambiguous[key])})")
+        g = _genre_of(f, root, genre, genres)
+        dest = save_npz(dance.replace(name=name, genre=g,
+                                      music=str(wav.resolve()) if wav else None),
+                        out / "dances" / f"{name}.npz")
+        meta = dance.meta
+        clips.append(Clip(name=name, dance=dest, music=wav.resolve() if wav else None,
+                          genre=g, extra={"source": str(f.resolve()),
+                                          "source_skeleton": meta.get("source_skeleton"),
+                                          "source_fps": meta.get("source_fps"),
+                                          "scale": meta.get("scale"),
+                                          "n_frames": dance.n_frames, "fps": dance.fps}))
+    if not clips:
+        reasons = "\n".join(f"  - {s['file']}: {s['reason']}" for s in skipped)
+        raise CorpusError(f"{root}: none of the {len(files)} BVH files could be read:\n{reasons}")
+    split_source = _split(clips, test, float(test_fraction), seed)
+    return write_corpus(out, clips, source="bvh", bvh_dir=str(root.resolve()),
+                        music_dir=str(Path(music_dir).resolve()) if music_dir else None,
+                        split_source=split_source, fps=FPS, on_floor=on_floor,
+                        genres=sorted({c.genre for c in clips}), skipped=skipped,
+                        no_music=no_music)
+
+
+# ============================================================================ command line
+def _scale_arg(text: str) -> Any:
+    if text in ("auto", "units", "smpl"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise CorpusError(f"--scale {text!r}: expected auto, units, smpl or metres per file "
+                          "unit") from None
+    if not 0 < value < float("inf"):
+        raise CorpusError(f"--scale {text}: must be a number greater than 0")
+    return value
+
+
+def _genres_file(path: str | None) -> dict[str, str] | None:
+    if path is None:
+        return None
+    from ..fileio import read_json
+    data = read_json(path, CorpusError)
+    if not isinstance(data, dict) or not all(isinstance(v, str) for v in data.values()):
+        raise CorpusError(f"--genres {path}: expected a JSON object {{file or stem: genre}}")
+    return data
+
+
+def register_cli(subparsers: Any) -> None:
+    """Add ``rdkit-dance bvh-corpus BVH_DIR --out DIR [--music DIR_OR_FILE] ...``."""
+    p = subparsers.add_parser(
+        "bvh-corpus", help="make a corpus folder from a folder of BVH files",
+        description="Convert every .bvh under BVH_DIR (any skeleton the BVH reader maps) to "
+                    "SMPL-24 .npz dances at 60 fps, pair each with the music file of the same "
+                    "name (case, spaces and underscores do not matter) and write corpus.json "
+                    "with a music-disjoint train/test split. Beats are not needed: training "
+                    "tracks the music once, or uses the motion's own beats.")
+    p.add_argument("bvh_dir", metavar="BVH_DIR", help="folder of .bvh files (sub-folders too)")
+    p.add_argument("--out", required=True, metavar="DIR", help="corpus folder to write")
+    p.add_argument("--music", metavar="DIR_OR_FILE", default=None,
+                   help="music folder matched by file name, or one audio file for every clip")
+    p.add_argument("--genre", default=None,
+                   help="genre of every clip (default: the sub-folder's name)")
+    p.add_argument("--genres", metavar="MAP.json", default=None,
+                   help="JSON object {file or stem: genre}, over --genre")
+    p.add_argument("--test", nargs="+", metavar="NAME", default=None,
+                   help="clips (file stems) to hold out (default: a music-disjoint split)")
+    p.add_argument("--test-fraction", type=float, default=0.2,
+                   help="share of each genre's music held out (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split")
+    p.add_argument("--scale", default="auto",
+                   help="auto (default), units, smpl or metres per file unit")
+    p.add_argument("--keep-height", action="store_true",
+                   help="keep the file's vertical offset instead of putting dancers on y = 0")
+    p.set_defaults(func=_cli_corpus)
+
+
+def _cli_corpus(args: Any) -> int:
+    path = build_bvh_corpus(args.bvh_dir, args.out, music_dir=args.music, genre=args.genre,
+                            genres=_genres_file(args.genres), test=args.test,
+                            test_fraction=args.test_fraction, seed=args.seed,
+                            scale=_scale_arg(args.scale), on_floor=not args.keep_height,
+                            progress=True)
+    corpus = load_corpus(path.parent, check_files=False)
+    seconds = {s: sum(c.extra.get("n_frames", 0) for c in corpus.split(s)) / FPS
+               for s in ("train", "test")}
+    print(f"wrote {path}: {len(corpus)} clips (train {len(corpus.train)}, "
+          f"{seconds['train']:.1f} s; test {len(corpus.test)}, {seconds['test']:.1f} s), "
+          f"genres {' '.join(corpus.genres)}; split: {corpus.info.get('split_source')}")
+    for s in corpus.info.get("skipped") or []:
+        print(f"skipped {s['file']}: {s['reason']}")
+    if corpus.info.get("no_music"):
+        print(f"no music for {len(corpus.info['no_music'])} clip(s): "
+              f"{', '.join(corpus.info['no_music'])}; their key frames will come from the "
+              "motion's own beats")
+    print(f"next: rdkit-dance train all --data {path.parent} --out BUNDLE")
+    return 0
