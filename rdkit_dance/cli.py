@@ -30,6 +30,12 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line (``prog: error: message``), exit 2,
     like every other input error of the command line."""
 
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # The deepest sub-command's defaults win, so after parsing ``cli_prog`` is the full
+        # command ("rdkit-dance train tokenizer"), the name its runtime errors start with too.
+        self.set_defaults(cli_prog=self.prog)
+
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
@@ -57,16 +63,20 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    prog = getattr(args, "cli_prog", f"rdkit-dance {args.command}")
     try:
         rc = args.func(args)
-    except KeyboardInterrupt:
-        print("rdkit-dance: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        # A trainer's interrupt says where it saved and how to resume (train.loop.fit).
+        detail = str(exc)
+        print(f"{prog}: interrupted" + (f"; {detail}" if detail else ""), file=sys.stderr)
         return 130
     except _USER_ERRORS as exc:
         if args.debug:
             raise
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"rdkit-dance {args.command}: error: {msg}", file=sys.stderr)
+        msg = "; ".join(line.strip() for line in str(msg).splitlines() if line.strip())
+        print(f"{prog}: error: {msg}", file=sys.stderr)
         return 2
     return int(rc or 0)
 

@@ -9,77 +9,16 @@ are imported by the command functions when they run.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 from typing import Any
 
+# The argument types live in rdkit_dance.cliargs (every command shares them); re-exported here.
+from .cliargs import (MAX_SEED, bundle_arg, input_file, int_range, output_dir, output_file,
+                      parse_pin, positive_float, prepare_outputs, seed_arg)
+
 __all__ = ["register_cli", "parse_pin", "seed_arg", "positive_float",
-           "prepare_outputs"]
-
-#: Seeds are stored as int64 in dance files and fed to numpy/torch generators.
-MAX_SEED = 2 ** 63 - 1
-
-
-def seed_arg(text: str) -> int:
-    """argparse type: a seed, an integer in [0, 2**63 - 1]."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"{text}: a seed is an integer from 0 to 2**63 - 1")
-    return value
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"{text}: must be a number greater than 0")
-    return value
-
-
-def parse_pin(text: str) -> tuple[int, tuple[int, int]]:
-    """argparse type: ``BEAT:TOP,BOTTOM`` -> ``(beat, (top, bottom))``."""
-    try:
-        beat, node = text.split(":")
-        top, bottom = node.split(",")
-        pin = int(beat), (int(top), int(bottom))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected BEAT:TOP,BOTTOM, e.g. 4:12,301") from None
-    if pin[0] < 0 or min(pin[1]) < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: beat and codes are non-negative")
-    return pin
-
-
-def prepare_outputs(*paths: str | Path | None) -> list[Path | None]:
-    """Check every output before any work and make the folders they go in.
-
-    Raises
-    ------
-    IsADirectoryError
-        If an output names an existing folder.
-    PermissionError
-        If a folder cannot be written.
-    """
-    out: list[Path | None] = []
-    for p in paths:
-        if p is None:
-            out.append(None)
-            continue
-        p = Path(p)
-        if p.is_dir():
-            raise IsADirectoryError(f"{p}: is a folder; give a file name")
-        p.parent.mkdir(parents=True, exist_ok=True)
-        if not os.access(p.parent, os.W_OK):
-            raise PermissionError(f"{p.parent}: not writable")
-        out.append(p)
-    return out
+           "prepare_outputs", "MAX_SEED"]
 
 
 def _music_file(path: str) -> Path:
@@ -157,7 +96,8 @@ def _cmd_render(args: Any) -> int:
 
 
 def _models_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--models", default=None, help="bundle folder (default: the bundled one)")
+    p.add_argument("--models", type=bundle_arg, default=None,
+                   help="bundle folder (default: the bundled one)")
 
 
 def _foot_lock_arg(p: argparse.ArgumentParser) -> None:
@@ -171,7 +111,8 @@ def register_cli(sub: Any) -> None:
     p = sub.add_parser("demo", help="make a dance for a bundled track (video + BVH)",
                        description="Generate a dance for a bundled music track with the bundled "
                                    "tiny models; writes demo_dance.npz, .mp4 (with music), .bvh.")
-    p.add_argument("--out", default="rdkit_dance_demo", help="output folder (default %(default)s)")
+    p.add_argument("--out", type=output_dir, default="rdkit_dance_demo",
+                   help="output folder (default %(default)s)")
     p.add_argument("--seed", type=seed_arg, default=0)
     _models_arg(p)
     _foot_lock_arg(p)
@@ -180,12 +121,14 @@ def register_cli(sub: Any) -> None:
 
     p = sub.add_parser("generate", help="make a dance for a music file",
                        description="Music (wav/mp3/ogg/flac) -> dance .npz, optionally BVH and MP4.")
-    p.add_argument("music")
-    p.add_argument("--out", required=True, help="dance file to write (.npz)")
+    p.add_argument("music", type=input_file("music file"))
+    p.add_argument("--out", required=True, type=output_file((".npz",), "dance file"),
+                   help="dance file to write (.npz)")
     p.add_argument("--genre", default=None)
     p.add_argument("--seed", type=seed_arg, default=0, help="0 .. 2**63-1 (default 0)")
-    p.add_argument("--bvh", default=None, help="also write a BVH file")
-    p.add_argument("--video", default=None, help="also write an MP4 with the music")
+    p.add_argument("--bvh", type=output_file(), default=None, help="also write a BVH file")
+    p.add_argument("--video", type=output_file(), default=None,
+                   help="also write an MP4 with the music")
     _models_arg(p)
     p.add_argument("--pin", action="append", type=parse_pin, metavar="BEAT:TOP,BOTTOM",
                    help="fix a key motion on a beat (repeatable)")
@@ -199,13 +142,16 @@ def register_cli(sub: Any) -> None:
 
     p = sub.add_parser("render", help="video/GIF/BVH of an existing dance file",
                        description="Render a dance file (.npz, .bvh, AIST++ .pkl) to MP4/GIF/BVH.")
-    p.add_argument("dance")
-    p.add_argument("--video", default=None, help="MP4 to write (default: beside the dance)")
-    p.add_argument("--gif", default=None)
-    p.add_argument("--bvh", default=None)
-    p.add_argument("--music", default=None, help="music to mux (default: the dance's own)")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("dance", type=input_file())
+    p.add_argument("--video", type=output_file(), default=None,
+                   help="MP4 to write (default: beside the dance)")
+    p.add_argument("--gif", type=output_file(), default=None)
+    p.add_argument("--bvh", type=output_file(), default=None)
+    p.add_argument("--music", type=input_file("music file"), default=None,
+                   help="music to mux (default: the dance's own)")
+    # A frame is width x height x 3 bytes per video frame in memory; 8192 is 8K video.
+    p.add_argument("--width", type=int_range(16, 8192, "pixels"), default=640)
+    p.add_argument("--height", type=int_range(16, 8192, "pixels"), default=480)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_render)
 

@@ -119,16 +119,19 @@ def _cmd_beats(args: Any) -> int:
 
 def register_cli(sub: Any) -> None:
     """Add ``rdkit-dance beats MUSIC [--json] [--click OUT.wav] [beat options]``."""
+    from ..cliargs import float_range, input_file, int_range, output_file, positive_float
     p = sub.add_parser("beats", help="print the beat times and tempo of a music file",
                        description="Find the beats of a music file (wav, mp3, ogg, flac, ...) "
                                    "and print them: seconds and 60 fps motion frames.")
-    p.add_argument("music", help="audio file")
+    p.add_argument("music", type=input_file("music file"), help="audio file")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
-    p.add_argument("--click", default=None, metavar="OUT.wav",
+    p.add_argument("--click", type=output_file(), default=None, metavar="OUT.wav",
                    help="also write the music with a click on every beat, to check by ear")
-    p.add_argument("--sr", type=int, default=22050, help="analysis sample rate, Hz")
-    p.add_argument("--fps", type=float, default=60.0, help="motion frame rate for frames")
-    p.add_argument("--max-duration", type=float, default=None,
+    p.add_argument("--sr", type=int_range(1000, 192_000, "Hz"), default=22050,
+                   help="analysis sample rate, Hz")
+    p.add_argument("--fps", type=float_range(1.0, 10_000.0, "frames per second"), default=60.0,
+                   help="motion frame rate for frames")
+    p.add_argument("--max-duration", type=positive_float, default=None,
                    help="use only the first this many seconds")
     add_beat_options(p)
     p.set_defaults(func=_cmd_beats)

@@ -179,17 +179,20 @@ def build_aist_corpus(aist_root: str | Path, out_dir: str | Path,
 # ============================================================================ command line
 def register_cli(subparsers: Any) -> None:
     """Add ``rdkit-dance aist-corpus AIST_ROOT --out DIR [--music DIR]``."""
+    from ..cliargs import input_dir, output_dir, seed_arg
     p = subparsers.add_parser(
         "aist-corpus", help="make a corpus folder from an AIST++ download",
         description="Convert AIST++ motions/*.pkl to .npz dances paired with their music and "
                     "write corpus.json (official music-disjoint splits if splits/ is there).")
-    p.add_argument("aist_root", metavar="AIST_ROOT", help="AIST++ annotations folder (motions/)")
-    p.add_argument("--out", required=True, metavar="DIR", help="corpus folder to write")
-    p.add_argument("--music", metavar="DIR", default=None,
+    p.add_argument("aist_root", metavar="AIST_ROOT", type=input_dir("AIST++ folder"),
+                   help="AIST++ annotations folder (motions/)")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir,
+                   help="corpus folder to write")
+    p.add_argument("--music", metavar="DIR", default=None, type=input_dir("music folder"),
                    help="AIST Dance DB music folder (mBR0.wav ...); default AIST_ROOT/music")
     p.add_argument("--keep-height", action="store_true",
                    help="keep AIST++'s vertical offset instead of putting dancers on y = 0")
-    p.add_argument("--seed", type=int, default=0, help="seed of the fallback split")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the fallback split")
     p.set_defaults(func=_cli_corpus)
 
 

@@ -437,34 +437,44 @@ def _cmd_recovery(args: Any) -> int:
 
 def register_cli(subparsers: Any) -> None:
     """Add ``rdkit-dance graph build | summary | walk | recovery``."""
+    from ..cliargs import (checked, input_dir, input_file, int_range, output_file,
+                           positive_float, seed_arg)
+    corpus_dir = input_dir("corpus folder")
+    graph_file = input_file("graph file")
     p = subparsers.add_parser("graph", help="build, inspect and walk the key-motion "
                               "transition graph", description="The key-motion transition "
                               "graph of paper section 2.2.")
     sub = p.add_subparsers(dest="graph_command", metavar="ACTION", required=True)
     b = sub.add_parser("build", help="build a graph from a corpus folder")
-    b.add_argument("--data", required=True, help="corpus folder (with corpus.json)")
-    b.add_argument("--tokenizer", help="tokenizer folder, or 'oracle' (true key poses, sample "
-                   "corpus only); default: codes stored in the dance files")
+    b.add_argument("--data", required=True, type=corpus_dir,
+                   help="corpus folder (with corpus.json)")
+    b.add_argument("--tokenizer", type=input_dir("tokenizer folder", keywords=("oracle",)),
+                   help="tokenizer folder, or 'oracle' (true key poses, sample corpus only); "
+                        "default: codes stored in the dance files")
     b.add_argument("--beats", choices=("true", "dance", "librosa"), default="true")
-    b.add_argument("--split", default="train", help="train, val, test or all")
-    b.add_argument("--out", required=True, help="graph file (.json, or .graphml to export)")
+    b.add_argument("--split", default="train", choices=("train", "val", "test", "all"),
+                   help="clips to build from (default %(default)s)")
+    b.add_argument("--out", required=True, type=output_file((".json", ".graphml"), "graph file"),
+                   help="graph file (.json, or .graphml to export)")
     b.set_defaults(func=_cmd_build)
     s = sub.add_parser("summary", help="print a graph's statistics")
-    s.add_argument("graph")
+    s.add_argument("graph", type=graph_file)
     s.set_defaults(func=_cmd_summary)
     w = sub.add_parser("walk", help="random-walk a graph and print the key motions")
-    w.add_argument("graph")
-    w.add_argument("--beats", type=int, required=True, help="number of key motions")
-    w.add_argument("--seed", type=int, default=0)
-    w.add_argument("--temperature", type=float, default=1.0)
+    w.add_argument("graph", type=graph_file)
+    # One key motion per beat; a million beats is days of music.
+    w.add_argument("--beats", type=int_range(1, 1_000_000), required=True,
+                   help="number of key motions")
+    w.add_argument("--seed", type=seed_arg, default=0)
+    w.add_argument("--temperature", type=positive_float, default=1.0)
     w.add_argument("--genre")
-    w.add_argument("--pin", action="append", metavar="BEAT=TOP,BOTTOM",
-                   help="pin a key motion to a beat (repeatable)")
+    w.add_argument("--pin", action="append", type=checked(_parse_pin, "pin"),
+                   metavar="BEAT=TOP,BOTTOM", help="pin a key motion to a beat (repeatable)")
     w.add_argument("--allow-repeats", action="store_true")
     w.add_argument("--json", action="store_true")
     w.set_defaults(func=_cmd_walk)
     r = sub.add_parser("recovery", help="compare a graph of the sample corpus with the "
                        "generator's key-pose chain")
-    r.add_argument("graph")
-    r.add_argument("--data", required=True, help="the sample corpus folder")
+    r.add_argument("graph", type=graph_file)
+    r.add_argument("--data", required=True, type=corpus_dir, help="the sample corpus folder")
     r.set_defaults(func=_cmd_recovery)

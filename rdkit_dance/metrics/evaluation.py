@@ -223,24 +223,25 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 def register_cli(subparsers: Any) -> None:
     """Add ``rdkit-dance evaluate``."""
+    from ..cliargs import input_path, positive_int, seed_arg
     p = subparsers.add_parser(
         "evaluate", help="FID_k, FID_g, Dist_k, Dist_g, BAS and PFC of generated dances",
         description="Compare generated dances with ground truth using the AIST++/Bailando "
                     "metrics (docs/metrics.md). A directory means all *.npz files in it.")
-    p.add_argument("--pred", nargs="+", required=True, metavar="DIR_OR_FILE",
+    p.add_argument("--pred", nargs="+", required=True, metavar="DIR_OR_FILE", type=input_path(),
                    help="generated dances (.npz files or directories of them)")
-    p.add_argument("--gt", nargs="+", required=True, metavar="DIR_OR_FILE",
+    p.add_argument("--gt", nargs="+", required=True, metavar="DIR_OR_FILE", type=input_path(),
                    help="ground-truth dances (.npz files or directories of them)")
-    p.add_argument("--music", nargs="+", metavar="DIR_OR_FILE",
+    p.add_argument("--music", nargs="+", metavar="DIR_OR_FILE", type=input_path(),
                    help="audio, one per generated dance in the same order, for the music "
                         "beats (default: the dances' own beat_frames)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--corrected", action="store_true",
                    help="use the corrected kinetic/geometric features (not comparable with "
                         "published tables)")
-    p.add_argument("--trials", type=int, default=100,
+    p.add_argument("--trials", type=positive_int, default=100,
                    help="random beat sets for the BAS chance baseline (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the chance baseline")
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the chance baseline")
     p.add_argument("--drop-constant", action="store_true",
                    help="leave features that are constant over the ground truth out of FID "
                         "and Dist (the published code divides them by 1e-10)")

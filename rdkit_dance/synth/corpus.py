@@ -250,18 +250,21 @@ def _cmd_synth(args) -> int:
 
 def register_cli(subparsers) -> None:
     """Add ``rdkit-dance synth`` (make the sample corpus, docs/corpus.md)."""
+    from ..cliargs import float_range, output_dir, seed_arg
     p = subparsers.add_parser(
         "synth", help="make a procedural sample corpus (music + dances + corpus.json)",
         description="Write procedural music with known beats and procedural dances in the "
                     "styles " + ", ".join(STYLES) + ", a corpus.json manifest with a "
                     "music-disjoint train/test split, and generator_graph.json (the "
                     "key-pose Markov chains that made the dances).")
-    p.add_argument("--out", required=True, metavar="DIR", help="folder to write (created)")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir,
+                   help="folder to write (created)")
     p.add_argument("--clips", type=_positive_int, default=24, metavar="N",
                    help="number of dances (default 24)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=seed_arg, default=0, metavar="S",
                    help="seed: same seed, same corpus (default 0)")
-    p.add_argument("--duration", type=float, default=24.0, metavar="SEC",
+    p.add_argument("--duration", type=float_range(2.0, 600.0, "seconds"), default=24.0,
+                   metavar="SEC",
                    help="length of each clip in seconds, 2-600 (default 24)")
     p.add_argument("--format", choices=_AUDIO_FORMATS, default="flac",
                    help="music file format (default flac)")

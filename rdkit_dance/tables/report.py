@@ -140,19 +140,22 @@ def _cmd_tables(args: Any) -> int:
 
 def register_cli(sub: Any) -> None:
     """``rdkit-dance tables``."""
+    from ..cliargs import output_dir, output_file, positive_int, seed_arg
     p = sub.add_parser("tables", help="the paper's tables on a fresh sample corpus",
                        description="Make a corpus, train every row's models, generate for the "
                                    "test music with several seeds and print FID_k, FID_g, "
                                    "Dist_k, Dist_g, BAS (with chance), PFC per row. About "
                                    "15 minutes on 2 CPU cores; --quick for a plumbing check.")
-    p.add_argument("--out", default="rdkit_dance_tables", help="work folder (default %(default)s)")
+    p.add_argument("--out", type=output_dir, default="rdkit_dance_tables",
+                   help="work folder (default %(default)s)")
     p.add_argument("--quick", action="store_true", help="tiny budgets (under a minute)")
-    p.add_argument("--clips", type=int, default=None, help="corpus size (dances)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--clips", type=positive_int, default=None, help="corpus size (dances)")
+    p.add_argument("--seeds", type=seed_arg, nargs="+", default=[0, 1, 2])
     p.add_argument("--preset", default="tiny", choices=["tiny", "paper"])
     p.add_argument("--rows", nargs="+", default=None, choices=list(ROWS), metavar="ROW",
                    help=f"rows to compute (default all: {' '.join(ROWS)})")
-    p.add_argument("--json", default=None, help="also write the result here, e.g. "
+    p.add_argument("--json", type=output_file((".json",)), default=None,
+                   help="also write the result here, e.g. "
                                                 "docs/results.json")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_tables)

@@ -7,7 +7,12 @@
     rdkit-dance train interpolator  --data D --tokenizer T --out O ...          (paper 2.3)
     rdkit-dance train all           --data D --out BUNDLE ...                   (all of them)
 
-This module imports only the standard library and :mod:`rdkit_dance.presets`: building the
+Arguments are checked by the parser (:mod:`rdkit_dance.cliargs`), the corpus by each
+recipe before its first step; Ctrl-C saves the training state and says how to resume
+(:func:`rdkit_dance.train.fit`).
+
+This module imports only the standard library, :mod:`rdkit_dance.cliargs` and
+:mod:`rdkit_dance.presets`: building the
 parser (``rdkit-dance --help``) never loads torch. Each command function imports its trainer
 when it runs. The trainers themselves are in :mod:`rdkit_dance.train` (tokenizer, style,
 interpolator) and :func:`rdkit_dance.pipeline.train_all`.
@@ -19,6 +24,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..cliargs import (input_dir, nonnegative_float, output_dir, positive_int, seed_arg)
 from ..presets import PRESET_NAMES
 
 __all__ = ["register_cli"]
@@ -43,6 +49,10 @@ def register_cli(sub: Any) -> None:
     p.set_defaults(func=lambda args: p.print_help() or 0)
 
 
+#: ``--data``: a corpus folder (its corpus.json is read and checked by the recipe, first thing).
+_corpus = input_dir("corpus folder")
+
+
 # -- train tokenizer ---------------------------------------------------------------------------
 
 def _add_tokenizer(train_sub: Any) -> None:
@@ -50,11 +60,11 @@ def _add_tokenizer(train_sub: Any) -> None:
         "tokenizer", help="train the VQ-VAE-2 motion tokenizer on a corpus folder",
         description="Train the VQ-VAE-2 motion tokenizer (paper section 2.1) in two stages; "
                     "writes tokenizer.pt, metrics.json and a resumable train_state.pt.")
-    p.add_argument("--data", required=True, help="corpus folder (with corpus.json)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--data", required=True, type=_corpus, help="corpus folder (with corpus.json)")
+    p.add_argument("--out", required=True, type=output_dir, help="output folder")
     p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None,
+    p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--steps", type=positive_int, default=None,
                    help="total steps over both stages (default: the preset's)")
     p.add_argument("--levels", type=int, choices=(1, 2), default=None,
                    help="1 = single-level VQ-VAE ablation")
@@ -62,7 +72,8 @@ def _add_tokenizer(train_sub: Any) -> None:
                    help="ablation: drop the velocity/acceleration loss terms (alpha = beta = 0)")
     p.add_argument("--no-resume", action="store_true",
                    help="start over even if a checkpoint exists")
-    p.add_argument("--checkpoint-every", type=int, default=200)
+    p.add_argument("--checkpoint-every", type=positive_int, default=200,
+                   help="steps between saved training states (default %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_tokenizer)
 
@@ -87,11 +98,12 @@ def _run_tokenizer(args: argparse.Namespace) -> int:
 
 def _add_style(train_sub: Any) -> None:
     p = train_sub.add_parser("style", help="train the style encoder (genre classifier)")
-    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
-    p.add_argument("--out", required=True, help="output folder (style.pt, metrics.json)")
+    p.add_argument("--data", required=True, type=_corpus, help="corpus folder (corpus.json)")
+    p.add_argument("--out", required=True, type=output_dir,
+                   help="output folder (style.pt, metrics.json)")
     p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="override the preset's steps")
+    p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--steps", type=positive_int, default=None, help="override the preset's steps")
     p.add_argument("--no-resume", action="store_true", help="ignore a saved training state")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     # Accepted (and unused) so `train style` and `train interpolator` take the same flags.
@@ -120,15 +132,16 @@ def _add_interpolator(train_sub: Any) -> None:
         description="Train the conditional pose-interpolation networks (paper 2.3) on the "
                     "spans between consecutive beats; writes top.pt, bottom.pt, style.pt and "
                     "metrics.json.")
-    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
-    p.add_argument("--tokenizer", required=True, help="trained tokenizer folder")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--data", required=True, type=_corpus, help="corpus folder (corpus.json)")
+    p.add_argument("--tokenizer", required=True, type=input_dir("tokenizer folder"),
+                   help="trained tokenizer folder")
+    p.add_argument("--out", required=True, type=output_dir, help="output folder")
     p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--style", default=None,
+    p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--style", default=None, type=input_dir("style encoder folder"),
                    help="trained style encoder folder (default: train one into OUT/style)")
-    p.add_argument("--steps", type=int, default=None, help="steps per level")
-    p.add_argument("--alpha", type=float, default=None,
+    p.add_argument("--steps", type=positive_int, default=None, help="steps per level")
+    p.add_argument("--alpha", type=nonnegative_float, default=None,
                    help="end weighting of the loss (eq. 6); 0 = plain cross entropy")
     p.add_argument("--attention", choices=["joint", "plain"], default=None,
                    help="'plain' = Table 3 ablation without T->B fusion")
@@ -166,12 +179,12 @@ def _add_all(train_sub: Any) -> None:
     p = train_sub.add_parser("all", help="train every model and write a bundle",
                              description="Tokenizer -> graph -> style encoder -> interpolators, "
                                          "into one bundle folder.")
-    p.add_argument("--data", required=True, help="corpus folder (corpus.json)")
-    p.add_argument("--out", required=True, help="bundle folder to write")
+    p.add_argument("--data", required=True, type=_corpus, help="corpus folder (corpus.json)")
+    p.add_argument("--out", required=True, type=output_dir, help="bundle folder to write")
     p.add_argument("--preset", default="tiny", choices=sorted(PRESET_NAMES))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--tokenizer-steps", type=int, default=None)
-    p.add_argument("--interpolator-steps", type=int, default=None)
+    p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--tokenizer-steps", type=positive_int, default=None)
+    p.add_argument("--interpolator-steps", type=positive_int, default=None)
     p.add_argument("--no-resume", action="store_true")
     p.set_defaults(func=_run_all)
 
