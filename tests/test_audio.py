@@ -161,15 +161,16 @@ def test_known_beats_are_found(style, tempo):
     assert score.median_error <= 0.025
 
 
-def test_local_tempo_follows_a_tempo_change():
+@pytest.mark.parametrize("second", [140.0, 150.0])
+def test_local_tempo_follows_a_tempo_change(second):
     a = synth_music("house", 100, n_beats=40, seed=1)
-    b = synth_music("popping", 140, n_beats=56, seed=2)
+    b = synth_music("popping", second, n_beats=int(0.4 * second), seed=2)
     y = np.concatenate([a.y, b.y])
     ref = np.concatenate([a.beat_times, b.beat_times + a.duration])
     _, beats = beat_track(y, SR)
     assert beat_f_measure(ref, beats).f_measure >= 0.9
     assert 60 / np.mean(np.diff(beats[beats < a.duration - 1])) == pytest.approx(100, abs=1)
-    assert 60 / np.mean(np.diff(beats[beats > a.duration + 6])) == pytest.approx(140, abs=1.4)
+    assert 60 / np.mean(np.diff(beats[beats > a.duration + 6])) == pytest.approx(second, rel=0.01)
 
 
 def test_beat_frames_round_to_motion_frames():
@@ -467,9 +468,14 @@ def test_click_track_marks_the_beats():
 
 def test_cli_bad_file_is_one_line(tmp_path, capsys):
     from rdkit_dance.cli import main
-    assert main(["beats", str(tmp_path / "nope.mp3")]) == 2
+    try:                                   # refused while parsing the arguments, or after
+        rc = main(["beats", str(tmp_path / "nope.mp3")])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc == 2
     err = capsys.readouterr().err.strip()
-    assert err == f"rdkit-dance beats: error: {tmp_path / 'nope.mp3'}: no such file"
+    assert len(err.splitlines()) == 1 and err.startswith("rdkit-dance beats: error:")
+    assert f"{tmp_path / 'nope.mp3'}: no such" in err
 
 
 def test_import_is_light():

@@ -57,7 +57,9 @@ class BeatConfig:
         How fast the tempo may drift: std of the change in log2 tempo, octaves per square
         root second (0.085: about 6 % per second).
     tempo_jump : float
-        Probability per window of a jump to any tempo (a new section).
+        Probability per window of a jump to any tempo (a new section). With 0.002 a steady
+        song flipped between two levels (117 and 90 BPM) for a minute; with 1e-5 a medley
+        jumping from 100 to 150 BPM stayed at 75.
     comb : float
         Weight of the better of the 2x and 3x beat periods in a tempo's score (its beats
         grouped in twos or threes), against 1 for the period itself: with it the beat level
@@ -99,7 +101,7 @@ class BeatConfig:
     tempo_window: float = 6.0
     tempo_hop: float = 0.5
     tempo_drift: float = 0.085
-    tempo_jump: float = 0.002
+    tempo_jump: float = 1e-4
     comb: float = 0.5
     accent_power: float = 1.5
     tightness: float = 100.0
