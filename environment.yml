@@ -33,3 +33,7 @@ dependencies:
       - -e .
       # Interactive 3-D in the notebook player (pyvista's trame plugin); optional:
       # - pyvista[jupyter]>=0.43
+      # The course site (python docs/site/build.py, docs/teaching.md); optional:
+      # - sphinx>=7.2
+      # - myst-nb>=1.1
+      # - sphinx-book-theme>=1.1
