@@ -8,6 +8,9 @@ A corpus folder is a ``corpus.json`` manifest beside dance and music files (docs
 - :mod:`.aist`: :func:`build_aist_corpus` and ``rdkit-dance aist-corpus`` (an AIST++ download);
 - :mod:`.bvh`: :func:`build_bvh_corpus` and ``rdkit-dance bvh-corpus`` (a folder of BVH files,
   any skeleton, music matched by name);
+- :mod:`.check`: :func:`check_corpus` (every problem of a corpus at once, before training);
+- :mod:`.beats`: :func:`prepare_corpus` (the check, then beats for every clip: the manifest's,
+  its music's tracked once and cached in ``beats.json``, or the motion's own).
 
 ``import rdkit_dance.datasets`` is light: the readers, librosa and torch are imported inside
 the functions that use them.
@@ -21,11 +24,14 @@ from .aist import build_aist_corpus
 from .aist import register_cli as _register_aist
 from .bvh import build_bvh_corpus, match_key
 from .bvh import register_cli as _register_bvh
+from .beats import BEATS_FILE, BeatsCache, corpus_beats, motion_key_beats, prepare_corpus
+from .check import check_corpus, manifest_beats, require_clean
 from .core import (MANIFEST, Clip, Corpus, load_corpus, manifest_problems, problems_message,
                    sample_corpus_path, samples_dir, write_corpus)
 
 __all__ = ["Clip", "Corpus", "load_corpus", "write_corpus", "CorpusError", "build_aist_corpus",
-           "build_bvh_corpus", "match_key",
+           "build_bvh_corpus", "match_key", "check_corpus", "require_clean", "manifest_beats",
+           "prepare_corpus", "corpus_beats", "motion_key_beats", "BeatsCache", "BEATS_FILE",
            "sample_corpus_path", "samples_dir", "MANIFEST", "manifest_problems",
            "problems_message", "register_cli"]
 

@@ -99,11 +99,18 @@ def _rel(p: Path, root: Path) -> str:
 
 @dataclass
 class Corpus:
-    """A loaded corpus manifest."""
+    """A loaded corpus manifest.
+
+    ``checked`` and ``beats_ready`` say what :func:`rdkit_dance.datasets.prepare_corpus`
+    has done to it (checked for training; every clip has beats), so the training stages of
+    ``train all`` do not check it again.
+    """
 
     root: Path
     clips: list[Clip]
     info: dict = field(default_factory=dict)
+    checked: bool = False
+    beats_ready: bool = False
 
     def __len__(self) -> int:
         return len(self.clips)
