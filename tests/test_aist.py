@@ -321,10 +321,13 @@ def test_cli_main_reports_bad_input_in_one_line(tmp_path, capsys):
     from rdkit_dance import cli
 
     assert "aist-corpus" in cli.build_parser().format_help()
-    rc = cli.main(["aist-corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")])
+    # A missing folder is refused while the arguments are parsed, before any work.
+    with pytest.raises(SystemExit) as info:
+        cli.main(["aist-corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert rc == 2 and err.startswith("rdkit-dance aist-corpus: error: ")
-    assert "no such folder" in err and "Traceback" not in err
+    assert info.value.code == 2 and err.startswith("rdkit-dance aist-corpus: error: ")
+    assert "nowhere: no such AIST++ folder" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
 
 
 # ----------------------------------------------------------------------------- pickle bombs
