@@ -146,7 +146,8 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
              pinned: Mapping[int, Any] | None = None, bundle: Bundle | str | Path | None = None,
              temperature: float = 1.0, no_repeat: bool = True, interp_temperature: float = 0.0,
              dead_end: str = "nearest", max_duration: float | None = None,
-             rigid: bool = True, clean_feet: bool = True) -> Dance:
+             rigid: bool = True, clean_feet: bool = True,
+             beat_options: Mapping[str, Any] | None = None) -> Dance:
     """Make a dance for a piece of music (the paper's figure 1).
 
     Parameters
@@ -180,6 +181,10 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
     clean_feet : bool
         Ground the feet and lock planted ones (:func:`finish_joints` ``feet``; on by default,
         docs/motion-cleanup.md).
+    beat_options : dict, optional
+        Keyword arguments of :func:`rdkit_dance.audio.load_music` (a tempo range, the
+        clarity threshold, ``allow_no_beats``; :func:`rdkit_dance.audio.beat_options_from_args`
+        makes them from ``--tempo-range``, ``--min-clarity``, ``--allow-no-beats``).
 
     Returns
     -------
@@ -205,16 +210,17 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
     if not isinstance(bundle, Bundle):
         bundle = load_bundle(bundle)
     timings["load_models"] = time.perf_counter() - t0
+    if genre is not None:  # an unknown genre fails before the music is read
+        bundle.graph.check_genre(genre)
 
     # 1. Music -> beat frames (60 fps) -> key frames.
     t = time.perf_counter()
-    m, n_frames, frames = music_key_frames(music, max_duration=max_duration)
+    m, n_frames, frames = music_key_frames(music, max_duration=max_duration,
+                                           **dict(beat_options or {}))
     timings["beats"] = time.perf_counter() - t
 
     # 2. Walk the transition graph: one key motion per beat.
     t = time.perf_counter()
-    if genre is not None:
-        bundle.graph.check_genre(genre)
     path = walk(bundle.graph, len(frames), seed=seed, temperature=temperature, genre=genre,
                 no_repeat=no_repeat, pinned=pinned, dead_end=dead_end,
                 code_vectors=tokenizer_code_vectors(bundle.tokenizer))
@@ -247,34 +253,58 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
 def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", seed: int = 0,
               tokenizer_steps: int | None = None, style_steps: int | None = None,
               interpolator_steps: int | None = None, progress: bool = True,
-              resume: bool = True) -> Path:
+              resume: bool = True, beat_options: Mapping[str, Any] | None = None,
+              log: Any = None) -> Path:
     """Train every model on a corpus folder and write a bundle (``rdkit-dance train all``).
 
-    Stages, each resumable from its own checkpoints: tokenizer -> transition graph (key
-    motions at the corpus's beats, train split) -> style encoder and interpolators. The
-    manifest records versions, the preset, the data and how long each stage took.
+    First the whole corpus is checked and every clip gets its beats
+    (:func:`rdkit_dance.datasets.prepare_corpus`: every problem reported at once, before any
+    training; clips without beat times have their music tracked once, with
+    ``beat_options``, and cached in ``beats.json``, or without music take the motion's own
+    beats). Then the stages, each resumable from its own checkpoints: tokenizer ->
+    transition graph (key motions at those beats, train split) -> style encoder and
+    interpolators. The manifest records versions, the preset, the data (with where the
+    beats came from), how long each stage took and the held-out figures.
+
+    Parameters
+    ----------
+    beat_options : dict, optional
+        Keyword arguments of :func:`rdkit_dance.audio.load_music` for the music that is
+        tracked (:func:`rdkit_dance.audio.beat_options_from_args`).
+    log : callable, optional
+        Receives a line per beat-finding decision (default: none).
 
     Returns
     -------
     Path
         The bundle folder (load it with :func:`load_bundle`).
+
+    Raises
+    ------
+    rdkit_dance.errors.CorpusError
+        Listing every problem of the corpus, before any training.
     """
     import platform
 
     import torch
 
     from . import __version__
-    from .datasets import load_corpus
+    from .datasets import prepare_corpus
     from .graph import build_graph_from_corpus
     from .train.interpolator import train_interpolator
     from .train.style import train_style
     from .train import train_tokenizer
-    from .vqvae import Tokenizer
+    from .vqvae import Tokenizer, TokenizerConfig
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    corpus = load_corpus(data_dir)
     seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    # The whole corpus is checked, and every clip gets its beats, before any training.
+    corpus = prepare_corpus(data_dir, beat_options, window=TokenizerConfig.preset(preset).window,
+                            cache_dir=out, progress=progress, log=log)
+    out.mkdir(parents=True, exist_ok=True)
+    seconds["check_and_beats"] = time.perf_counter() - t
+    data_dir = corpus  # every stage takes the checked corpus with its beats
 
     t = time.perf_counter()
     tok_metrics = train_tokenizer(data_dir, out / "tokenizer", preset=preset, seed=seed,
@@ -301,14 +331,14 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     manifest = {
         "bundle_format": BUNDLE_FORMAT, "rdkit_dance": __version__, "torch": torch.__version__,
         "python": platform.python_version(), "preset": preset, "seed": seed,
-        "data": {"corpus": str(Path(data_dir)), "clips": len(corpus),
+        "data": {"corpus": str(corpus.root), "clips": len(corpus),
                  "train_clips": len(corpus.train), "test_clips": len(corpus.test),
                  "genres": corpus.genres, "info": corpus.info},
         "training_seconds": {k: round(v, 1) for k, v in seconds.items()},
         "graph": graph.summary(),
         "metrics": {"tokenizer": tok_metrics, "interpolator": interp_metrics},
-        "command": f"rdkit-dance train all --data {data_dir} --preset {preset} --out {out_dir} "
-                   f"--seed {seed}",
+        "command": f"rdkit-dance train all --data {corpus.root} --preset {preset} --out "
+                   f"{out_dir} --seed {seed}",
     }
     tmp = out / "manifest.json.tmp"
     tmp.write_text(json.dumps(manifest, indent=1, default=str))
