@@ -7,12 +7,15 @@
     rdkit-dance train interpolator  --data D --tokenizer T --out O ...          (paper 2.3)
     rdkit-dance train all           --data D --out BUNDLE ...                   (all of them)
 
-Arguments are checked by the parser (:mod:`rdkit_dance.cliargs`), the corpus by each
-recipe before its first step; Ctrl-C saves the training state and says how to resume
+Arguments are checked by the parser (:mod:`rdkit_dance.cliargs`), the whole corpus by each
+command before any training (:func:`rdkit_dance.datasets.prepare_corpus`: every problem at
+once); ``interpolator`` and ``all`` find beats for clips without beat times (their music
+tracked once with ``--tempo-range``, ``--min-clarity``, ``--allow-no-beats`` and cached in
+``beats.json``, or the motion's own beats); Ctrl-C saves the training state and says how to resume
 (:func:`rdkit_dance.train.fit`).
 
-This module imports only the standard library, :mod:`rdkit_dance.cliargs` and
-:mod:`rdkit_dance.presets`: building the
+This module imports only the standard library, :mod:`rdkit_dance.cliargs`,
+:mod:`rdkit_dance.presets` and the beat options of :mod:`rdkit_dance.audio.cli`: building the
 parser (``rdkit-dance --help``) never loads torch. Each command function imports its trainer
 when it runs. The trainers themselves are in :mod:`rdkit_dance.train` (tokenizer, style,
 interpolator) and :func:`rdkit_dance.pipeline.train_all`.
@@ -25,9 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from ..cliargs import (input_dir, nonnegative_float, output_dir, positive_int, seed_arg)
+from ..audio.cli import add_beat_options, beat_options_from_args
 from ..presets import PRESET_NAMES
 
-__all__ = ["register_cli"]
+__all__ = ["register_cli", "bundle_figures"]
 
 
 def register_cli(sub: Any) -> None:
@@ -85,7 +89,11 @@ def _run_tokenizer(args: argparse.Namespace) -> int:
         overrides["levels"] = args.levels
     if args.no_vel_acc:
         overrides.update(alpha=0.0, beta=0.0)
-    metrics = train_tokenizer(args.data, args.out, preset=args.preset, seed=args.seed,
+    from ..datasets import prepare_corpus
+    from ..vqvae import TokenizerConfig
+    data = prepare_corpus(args.data, need_beats=False,
+                          window=TokenizerConfig.preset(args.preset, **overrides).window)
+    metrics = train_tokenizer(data, args.out, preset=args.preset, seed=args.seed,
                               steps=args.steps, resume=not args.no_resume,
                               checkpoint_every=args.checkpoint_every, progress=not args.quiet,
                               **overrides)
@@ -114,7 +122,9 @@ def _add_style(train_sub: Any) -> None:
 def _run_style(args: argparse.Namespace) -> int:
     from ..style import METRICS_FILE, MODEL_FILE
     from .style import train_style
-    model = train_style(args.data, args.out, preset=args.preset, seed=args.seed,
+    from ..datasets import prepare_corpus
+    model = train_style(prepare_corpus(args.data, need_beats=False), args.out,
+                        preset=args.preset, seed=args.seed,
                         steps=args.steps, resume=not args.no_resume, progress=not args.quiet)
     m = json.loads((Path(args.out) / METRICS_FILE).read_text())
     acc = m["heldout"].get("clip_accuracy")
@@ -148,6 +158,7 @@ def _add_interpolator(train_sub: Any) -> None:
     p.add_argument("--no-style", action="store_true", help="Table 3 ablation without S")
     p.add_argument("--no-resume", action="store_true", help="start over")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_beat_options(p)
     p.set_defaults(func=_run_interpolator)
 
 
@@ -160,7 +171,10 @@ def _run_interpolator(args: argparse.Namespace) -> int:
         overrides["attention"] = args.attention
     if args.no_style:
         overrides["use_style"] = False
-    m = train_interpolator(args.data, args.tokenizer, args.out, preset=args.preset,
+    from ..datasets import prepare_corpus
+    data = prepare_corpus(args.data, beat_options_from_args(args), cache_dir=args.out,
+                          progress=not args.quiet, log=print)
+    m = train_interpolator(data, args.tokenizer, args.out, preset=args.preset,
                            seed=args.seed, style_dir=args.style, steps=args.steps,
                            resume=not args.no_resume, progress=not args.quiet, **overrides)
     for lv in ("top", "bottom"):
@@ -186,6 +200,7 @@ def _add_all(train_sub: Any) -> None:
     p.add_argument("--tokenizer-steps", type=positive_int, default=None)
     p.add_argument("--interpolator-steps", type=positive_int, default=None)
     p.add_argument("--no-resume", action="store_true")
+    add_beat_options(p)
     p.set_defaults(func=_run_all)
 
 
@@ -193,7 +208,44 @@ def _run_all(args: argparse.Namespace) -> int:
     from ..pipeline import train_all
     path = train_all(args.data, args.out, preset=args.preset, seed=args.seed,
                      tokenizer_steps=args.tokenizer_steps,
-                     interpolator_steps=args.interpolator_steps, resume=not args.no_resume)
+                     interpolator_steps=args.interpolator_steps, resume=not args.no_resume,
+                     beat_options=beat_options_from_args(args), log=print)
     m = json.loads((Path(path) / "manifest.json").read_text())
     print(f"bundle written to {path}; training seconds: {m['training_seconds']}")
+    for line in bundle_figures(m):
+        print(line)
     return 0
+
+
+def bundle_figures(manifest: dict) -> list[str]:
+    """The held-out figures a bundle's ``manifest.json`` stores, as lines to print.
+
+    The tokenizer's MPJPE and code usage on its evaluation clips, each interpolator's greedy
+    accuracy against the copy-the-nearer-key baseline with the number of held-out spans it
+    rests on, and where the corpus's beats came from.
+    """
+    out = []
+    info = manifest.get("data", {}).get("info", {})
+    if info.get("beats"):
+        out.append("beats from: " + ", ".join(f"{k} {v} clip(s)"
+                                              for k, v in info["beats"].items()))
+    tok = manifest.get("metrics", {}).get("tokenizer", {})
+    if "mpjpe_m" in tok:
+        use = [f"{lv} {tok[k]['used']:.0%} of codes (perplexity {tok[k]['perplexity']:.0f})"
+               for lv, k in (("top", "test_top_usage"), ("bottom", "test_bottom_usage"))
+               if k in tok]
+        out.append(f"tokenizer: {tok.get('eval_split', 'test')} MPJPE "
+                   f"{100 * tok['mpjpe_m']:.2f} cm on {tok.get('n_eval_clips', '?')} clip(s); "
+                   f"codes used there: {', '.join(use)}")
+    interp = manifest.get("metrics", {}).get("interpolator", {})
+    for lv in ("top", "bottom"):
+        m = interp.get(lv, {})
+        g, c = m.get("greedy", {}).get("interior"), m.get("copy_endpoint", {}).get("interior")
+        if g is not None and c is not None:
+            verdict = "beats" if g > c else "does NOT beat"
+            out.append(f"{lv} interpolator: held-out greedy accuracy {g:.3f} {verdict} copying "
+                       f"the nearer key ({c:.3f}); {m.get('n_spans')} spans, "
+                       f"{m.get('n_interior_codes')} interior codes")
+        elif m.get("n_spans") == 0:
+            out.append(f"{lv} interpolator: no held-out spans (no test clip with two beats)")
+    return out
