@@ -318,8 +318,15 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     seconds["graph"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    kw = {} if interpolator_steps is None else {"steps": interpolator_steps}
-    if style_steps is not None:
+    kw: dict[str, Any] = {} if interpolator_steps is None else {"steps": interpolator_steps}
+    if len({c.genre for c in corpus.train}) < 2:
+        # A style encoder learns to tell genres apart: with one genre there is nothing to
+        # learn, so the interpolators go without the style vector (the Table 3 ablation).
+        kw["use_style"] = False
+        if log:
+            log(f"one genre ({corpus.train[0].genre}): no style encoder; the interpolators "
+                "are trained without a style vector")
+    elif style_steps is not None:
         train_style(data_dir, out / "interpolator" / "style", preset=preset, seed=seed,
                     steps=style_steps, resume=resume, progress=progress)
         kw["style_dir"] = out / "interpolator" / "style"

@@ -75,12 +75,12 @@ def motion_key_beats(joints: np.ndarray, fps: float = FPS, min_gap: int = MIN_BE
 
 def _options_key(beat_options: Mapping[str, Any] | None) -> dict:
     """The beat options as plain data (what a cached entry was tracked with)."""
-    opts = dict(beat_options or {})
-    config = opts.pop("config", None)
+    from ..audio import BeatConfig
+    opts = {"allow_no_beats": False, **dict(beat_options or {})}  # load_music's defaults
+    config = opts.pop("config", None) or BeatConfig()
     out: dict[str, Any] = {k: v for k, v in sorted(opts.items())}
-    if config is not None:
-        out["config"] = {k: list(v) if isinstance(v, tuple) else v
-                         for k, v in dataclasses.asdict(config).items()}
+    out["config"] = {k: list(v) if isinstance(v, tuple) else v
+                     for k, v in dataclasses.asdict(config).items()}
     return json.loads(json.dumps(out, default=str))
 
 
