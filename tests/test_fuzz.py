@@ -613,7 +613,9 @@ if __name__ == "__main__":  # python tests/test_fuzz.py READER RUNS SEED OUT.jso
     resource.setrlimit(resource.RLIMIT_AS, (6 << 30, 6 << 30))
     name, n, s, dest = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4])
     if name == "worst":
-        rows = worst_cases(Path(tempfile.mkdtemp(prefix="worst_")))
+        scratch = Path(tempfile.mkdtemp(prefix="worst_"))
+        rows = worst_cases(scratch)
+        shutil.rmtree(scratch, ignore_errors=True)
         dest.write_text(json.dumps(rows, indent=1))
         for r in rows:
             print(f"{r['case']:<62} {r['bytes']:>9} B {r['peak_mb']:>7.1f} MB "
