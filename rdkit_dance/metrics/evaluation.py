@@ -5,7 +5,9 @@
 BAS (with its chance level) and PFC (:mod:`.scores`); :func:`format_table` prints the result
 as published tables show it, with a ground-truth row. Command registration imports nothing
 heavy: dances are read when the command runs, and librosa (through
-:func:`rdkit_dance.audio.load_music`) only when ``--music`` asks for beats to be tracked.
+:func:`rdkit_dance.audio.load_music`) only when beats are tracked: ``--music`` for the
+generated dances, and the ground truth's own music for ground-truth files without
+``beat_frames`` (so the ground-truth row always gets its BAS and chance level).
 """
 from __future__ import annotations
 
@@ -51,10 +53,14 @@ def _as_dances(items: Sequence[Any], what: str) -> list[Dance]:
 
 
 def _bas_pair(dances: list[Dance], beats: Sequence[Any] | None, n_trials: int,
-              seed: int) -> tuple[float | None, float | None]:
+              seed: int, own_first: bool = False) -> tuple[float | None, float | None]:
     scores, chance = [], []
     for k, d in enumerate(dances):
-        b = beats[k] if beats is not None else d.beat_frames
+        given = beats[k] if beats is not None else None
+        # Generated dances: the given music beats win. Ground truth: its own beat_frames,
+        # the given (tracked) beats where a file has none.
+        b = (d.beat_frames if d.beat_frames is not None else given) if own_first else \
+            (given if beats is not None else d.beat_frames)
         if b is None:
             continue
         scores.append(beat_align_score(d, b))
@@ -66,7 +72,8 @@ def _bas_pair(dances: list[Dance], beats: Sequence[Any] | None, n_trials: int,
 
 def evaluate(pred_dances: Sequence[Any], gt_dances: Sequence[Any],
              music_beats: Sequence[Any] | None = None, corrected: bool = False,
-             n_trials: int = 100, seed: int = 0, drop_constant: bool = False) -> dict[str, Any]:
+             n_trials: int = 100, seed: int = 0, drop_constant: bool = False,
+             gt_music_beats: Sequence[Any] | None = None) -> dict[str, Any]:
     """All metrics (``docs/metrics.md``) for a set of generated dances against ground truth.
 
     Parameters
@@ -84,6 +91,10 @@ def evaluate(pred_dances: Sequence[Any], gt_dances: Sequence[Any],
         Leave the features that are constant over the ground truth out of FID and Dist
         (:func:`~rdkit_dance.metrics.normalize`) instead of dividing them by 1e-10 as the
         published code does. Which ones they are is reported either way.
+    gt_music_beats : sequence of (array-like of int or None), optional
+        Music beat frames (60 fps) for the ground-truth dances whose files carry no
+        ``beat_frames`` (e.g. tracked from their music, as ``rdkit-dance evaluate`` does);
+        a dance's own ``beat_frames`` are used where it has them.
 
     Returns
     -------
@@ -100,12 +111,15 @@ def evaluate(pred_dances: Sequence[Any], gt_dances: Sequence[Any],
     if music_beats is not None and len(music_beats) != len(pred):
         raise MetricsError(f"music_beats has {len(music_beats)} entries for {len(pred)} "
                            "generated dances")
+    if gt_music_beats is not None and len(gt_music_beats) != len(gt):
+        raise MetricsError(f"gt_music_beats has {len(gt_music_beats)} entries for {len(gt)} "
+                           "ground-truth dances")
     kp = np.stack([kinetic_features(d, corrected=corrected) for d in pred])
     kg = np.stack([kinetic_features(d, corrected=corrected) for d in gt])
     gp = np.stack([geometric_features(d, corrected=corrected) for d in pred])
     gg = np.stack([geometric_features(d, corrected=corrected) for d in gt])
     bas, bas_chance = _bas_pair(pred, music_beats, n_trials, seed)
-    gt_bas, gt_chance = _bas_pair(gt, None, n_trials, seed)
+    gt_bas, gt_chance = _bas_pair(gt, gt_music_beats, n_trials, seed, own_first=True)
     drop = bool(drop_constant)
     return {
         "FID_k": fid(kp, kg, drop_constant=drop), "FID_g": fid(gp, gg, drop_constant=drop),
@@ -176,14 +190,14 @@ def _load_dances(paths: Sequence[str], what: str) -> list[Dance]:
     return [load_dance(f, fps=FPS) for f in _expand(paths, what, ["*.npz"])]
 
 
-def _beats_from_audio(path: Path) -> np.ndarray:
+def _beats_from_audio(path: Path, **beat_options: Any) -> np.ndarray:
     """Music beat frames (60 fps) of an audio file, via ``rdkit_dance.audio.load_music``."""
     try:
         from ..audio import load_music  # librosa, only when beats are tracked
     except ImportError:
         raise MetricsError(f"--music {path}: rdkit_dance.audio.load_music is not available; "
                            "use dances with beat_frames instead") from None
-    music = load_music(path)
+    music = load_music(path, keep_audio=0, **beat_options)
     frames = getattr(music, "beat_frames", None)
     if frames is None and getattr(music, "beat_times", None) is not None:
         frames = np.round(np.asarray(music.beat_times) * FPS)
@@ -192,21 +206,56 @@ def _beats_from_audio(path: Path) -> np.ndarray:
     return np.asarray(frames, dtype=np.int64)
 
 
+def _gt_beats(files: Sequence[Path], gt: Sequence[Dance], music: Sequence[Path] | None,
+              options: dict) -> list[np.ndarray | None] | None:
+    """Beats for the ground-truth dances whose files have no ``beat_frames``: their own music
+    (the dance's ``music`` path, resolved relative to the dance file), else the ``--music``
+    file of the same position when there is one per ground-truth dance; tracked once each."""
+    from ..audio import resolve_music_path
+
+    if all(d.beat_frames is not None for d in gt):
+        return None
+    tracked: dict[Path, np.ndarray] = {}
+    out: list[np.ndarray | None] = []
+    for k, (f, d) in enumerate(zip(files, gt)):
+        if d.beat_frames is not None:
+            out.append(None)
+            continue
+        m = resolve_music_path(d.music, f, must_exist=False) if d.music else None
+        if m is None and music is not None and len(music) == len(gt):
+            m = music[k]
+        if m is not None and m.resolve() not in tracked:
+            tracked[m.resolve()] = _beats_from_audio(m, **options)
+        out.append(tracked[m.resolve()] if m is not None else None)
+    missing = sum(1 for d, b in zip(gt, out) if d.beat_frames is None and b is None)
+    if missing:
+        print(f"rdkit-dance evaluate: note: {missing} of {len(gt)} ground-truth dances have "
+              "no beat_frames and no music found; the ground-truth BAS leaves them out",
+              file=sys.stderr)
+    return out
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from ..audio import beat_options_from_args
+
     pred = _load_dances(args.pred, "--pred")
-    gt = _load_dances(args.gt, "--gt")
+    gt_files = _expand(args.gt, "--gt", ["*.npz"])
+    gt = _load_dances([str(f) for f in gt_files], "--gt")
+    options = beat_options_from_args(args)
     beats = None
+    music = None
     if args.music:
         music = _expand(args.music, "--music", ["*.wav", "*.mp3", "*.ogg", "*.flac"])
         if len(music) != len(pred):
             raise MetricsError(f"--music: {len(music)} audio files for {len(pred)} generated "
                                "dances (give one per dance, in the same order)")
-        beats = [_beats_from_audio(m) for m in music]
+        beats = [_beats_from_audio(m, **options) for m in music]
+    gt_beats = _gt_beats(gt_files, gt, music, options)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", MetricsWarning)
         result = evaluate(pred, gt, music_beats=beats, corrected=args.corrected,
                           n_trials=args.trials, seed=args.seed,
-                          drop_constant=args.drop_constant)
+                          drop_constant=args.drop_constant, gt_music_beats=gt_beats)
     for w in caught:  # anything but our own warnings is shown as Python would
         if not issubclass(w.category, MetricsWarning):
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
@@ -234,7 +283,10 @@ def register_cli(subparsers: Any) -> None:
                    help="ground-truth dances (.npz files or directories of them)")
     p.add_argument("--music", nargs="+", metavar="DIR_OR_FILE", type=input_path(),
                    help="audio, one per generated dance in the same order, for the music "
-                        "beats (default: the dances' own beat_frames)")
+                        "beats (default: the dances' own beat_frames); ground-truth dances "
+                        "without beat_frames have their own music tracked (the file's music "
+                        "path, relative to the dance file), else these when there is one per "
+                        "ground-truth dance")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--corrected", action="store_true",
                    help="use the corrected kinetic/geometric features (not comparable with "
@@ -245,4 +297,6 @@ def register_cli(subparsers: Any) -> None:
     p.add_argument("--drop-constant", action="store_true",
                    help="leave features that are constant over the ground truth out of FID "
                         "and Dist (the published code divides them by 1e-10)")
+    from ..audio import add_beat_options
+    add_beat_options(p)
     p.set_defaults(func=_cmd_evaluate)
