@@ -182,9 +182,15 @@ def test_cli_train_tokenizer(corpus_dir, tmp_path, capsys):
     assert "mpjpe_m" in printed and "bottom_usage" in printed
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["config"]["levels"] == 1 and saved["config"]["beta"] == 0.0
-    rc = cli.main(["train", "tokenizer", "--data", str(tmp_path / "nowhere"), "--out",
+    (tmp_path / "empty").mkdir()
+    rc = cli.main(["train", "tokenizer", "--data", str(tmp_path / "empty"), "--out",
                    str(tmp_path / "o"), "--quiet"])
     assert rc == 2 and "no corpus.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:  # refused by the parser, before any work
+        cli.main(["train", "tokenizer", "--data", str(tmp_path / "nowhere"), "--out",
+                  str(tmp_path / "o"), "--quiet"])
+    assert exc.value.code == 2 and "no such corpus folder" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_train_commands_build_and_parse_without_torch():
@@ -253,3 +259,119 @@ def test_ddp_two_processes_match_one(corpus_dir, tmp_path):
         else:
             assert torch.equal(r0[k], single[k]), k
     assert "vq_bottom.ema_count" in r0 and "vq_top.ema_sum" in r0
+
+
+# -- Ctrl-C, killed runs, corrupt and unwritable training states -----------------------------
+
+def _train_cmd(corpus, out, steps):
+    return [sys.executable, "-m", "rdkit_dance.cli", "train", "tokenizer", "--data", str(corpus),
+            "--out", str(out), "--steps", str(steps), "--quiet"]
+
+
+_ONE_THREAD = dict(os.environ, OMP_NUM_THREADS="1")
+
+
+def test_ctrl_c_saves_the_step_and_the_same_command_resumes_bitwise(corpus_dir, tmp_path):
+    import signal
+    import time
+
+    from rdkit_dance.checkpoint import load_checkpoint
+    steps, out = 60, tmp_path / "run"  # tiny preset: 20 top steps, then 40 bottom steps
+    proc = subprocess.Popen(_train_cmd(corpus_dir, out, steps), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_ONE_THREAD)
+    # The first state is written at the end of the top stage; Ctrl-C lands in the bottom one.
+    deadline = time.monotonic() + 300
+    while not (out / "train_state.pt").exists() and proc.poll() is None:
+        assert time.monotonic() < deadline, "no training state after 300 s"
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("rdkit-dance train tokenizer: interrupted; saved the training "
+                               "state at step "), err
+    assert "run the same command again to resume" in err and "--no-resume" in err
+    _, _, extra = load_checkpoint(out / "train_state.pt", "train:tokenizer")
+    saved = extra["global_step"]
+    assert f"at step {saved} of {steps} to {out / 'train_state.pt'}" in err
+    assert 20 < saved < steps  # the step Ctrl-C hit, not the stage-end checkpoint
+    assert not (out / "tokenizer.pt").exists() and not list(out.glob(".*tmp"))
+
+    r = subprocess.run(_train_cmd(corpus_dir, out, steps), capture_output=True, text=True,
+                       env=_ONE_THREAD)
+    assert r.returncode == 0, r.stderr
+    resumed = train_tokenizer(corpus_dir, tmp_path / "whole", steps=steps, progress=False)
+    wa = _weights(Tokenizer.load(out))
+    wb = _weights(Tokenizer.load(tmp_path / "whole"))
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert [h["loss"] for h in on_disk["history"]] == [h["loss"] for h in resumed["history"]]
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_stale_temporaries_of_killed_runs_are_removed_at_the_next_start(corpus_dir, tmp_path):
+    # What `kill -9` during a checkpoint leaves: .train_state.pt.PID.tmp of a dead process.
+    tmp_path.mkdir(exist_ok=True)
+    dead = tmp_path / f".train_state.pt.{_dead_pid()}.tmp"
+    dead.write_bytes(b"\0" * 100_000)
+    dead_model = tmp_path / f".tokenizer.pt.{_dead_pid()}.0123abcd.tmp"
+    dead_model.write_bytes(b"\0" * 1000)
+    legacy = tmp_path / "train_state.pt.tmp"      # no process id: removed once an hour old
+    legacy.write_bytes(b"\0" * 1000)
+    os.utime(legacy, (1e9, 1e9))
+    live = tmp_path / f".train_state.pt.{os.getpid()}.tmp"  # a running process's: kept
+    live.write_bytes(b"\0")
+    seen = {}
+    # 6 steps: the first save is at the end of the top stage (step 2); step 1 is before it.
+    train_tokenizer(corpus_dir, tmp_path, steps=6, progress=False,
+                    callback=lambda s, _: seen.setdefault(s, dead.exists()), **SMALL)
+    assert seen[1] is False  # removed when the run started, not only by the first save
+    assert not dead_model.exists() and not legacy.exists() and live.exists()
+    assert (tmp_path / "tokenizer.pt").is_file()
+
+
+@pytest.mark.parametrize("damage", ["flipped", "text", "truncated"])
+def test_a_corrupt_training_state_says_to_start_over(corpus_dir, tmp_path, damage):
+    train_tokenizer(corpus_dir, tmp_path, steps=4, checkpoint_every=2, progress=False, **SMALL)
+    state = tmp_path / "train_state.pt"
+    raw = bytearray(state.read_bytes())
+    if damage == "flipped":
+        raw[len(raw) // 2] ^= 0xFF
+    elif damage == "text":
+        raw = bytearray(b"not a checkpoint\n")
+    else:
+        raw = raw[:len(raw) // 3]
+    state.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointError) as exc:
+        train_tokenizer(corpus_dir, tmp_path, steps=4, progress=False, **SMALL)
+    msg = str(exc.value)
+    assert msg.startswith(f"{state}: ") and "--no-resume" in msg and "\n" not in msg, msg
+    assert "re-download" not in msg
+    m = train_tokenizer(corpus_dir, tmp_path, steps=4, progress=False, resume=False, **SMALL)
+    assert m["steps"] == 4 and state.is_file()
+
+
+def test_full_disk_while_checkpointing_is_one_line_and_leaves_nothing(corpus_dir, tmp_path):
+    import resource
+    import signal
+
+    def one_megabyte_disk():  # in the child: writes past 1 MB fail with EFBIG
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+
+    out = tmp_path / "out"
+    r = subprocess.run(_train_cmd(corpus_dir, out, 4), capture_output=True, text=True,
+                       env=_ONE_THREAD, preexec_fn=one_megabyte_disk)
+    err = r.stderr.strip()
+    assert r.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith(f"rdkit-dance train tokenizer: error: {out / 'train_state.pt'}: "
+                          "could not write the checkpoint"), err
+    assert "disk full" in err
+    assert list(out.iterdir()) == []  # no state, no temporary, no model

@@ -19,12 +19,13 @@ building the command line stay light. The models themselves live with their conc
 """
 from __future__ import annotations
 
-from .loop import STATE_FILE, Stage, TrainInterrupted, TrainResult, distributed_context, fit
+from .loop import (STATE_FILE, ResumableInterrupt, Stage, TrainInterrupted, TrainResult,
+                   distributed_context, fit)
 from .interpolator import evaluate_spans, train_interpolator, train_on_codes
 from .style import train_style
 from .tokenizer import MotionWindows, evaluate_tokenizer, tokenizer_stages, train_tokenizer
 
 __all__ = ["Stage", "TrainResult", "fit", "distributed_context", "TrainInterrupted",
-           "STATE_FILE", "MotionWindows", "train_tokenizer", "tokenizer_stages",
-           "evaluate_tokenizer", "train_style", "train_interpolator", "train_on_codes",
-           "evaluate_spans"]
+           "ResumableInterrupt", "STATE_FILE", "MotionWindows", "train_tokenizer",
+           "tokenizer_stages", "evaluate_tokenizer", "train_style", "train_interpolator",
+           "train_on_codes", "evaluate_spans"]

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from ..errors import BaselineError
+from ..fileio import atomic_write
 from ..skeleton import CODE_RATIO, FPS
 from .loop import Stage, fit
 
@@ -187,7 +188,8 @@ def train_ar_on_sequences(sequences: Sequence[ARSequence], out_dir: str | Path,
                     {"model": {k: v.detach().cpu() for k, v in model.state_dict().items()}},
                     {"rdkit_dance": __version__, "metrics": {k: v for k, v in metrics.items()
                                                              if k != "history"}})
-    (Path(out_dir) / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    with atomic_write(Path(out_dir) / "metrics.json", "w") as fh:
+        fh.write(json.dumps(metrics, indent=1))
     return model, metrics
 
 

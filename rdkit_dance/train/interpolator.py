@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from ..errors import InterpolatorError
+from ..fileio import atomic_write
 from .loop import Stage, distributed_context, fit
 from .spans import CodedClip, SpanBatches, clip_beat_frames, code_corpus, spans_from_codes
 
@@ -260,9 +261,8 @@ def train_on_codes(clips: Sequence[CodedClip], out_dir: str | Path,
         for lv in cfgs:
             models[lv].save(out_dir / f"{lv}.pt", extra={"metrics": {k: v for k, v in metrics.items()
                                                                      if k != "history"}})
-        tmp = out_dir / (METRICS_FILE + ".tmp")
-        tmp.write_text(json.dumps(metrics, indent=1))
-        tmp.replace(out_dir / METRICS_FILE)
+        with atomic_write(out_dir / METRICS_FILE, "w") as fh:
+            fh.write(json.dumps(metrics, indent=1))
     return (models["top"] if "top" in cfgs else None,
             models["bottom"] if "bottom" in cfgs else None, metrics)
 

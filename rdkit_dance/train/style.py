@@ -19,13 +19,14 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from ..errors import StyleError
+from ..fileio import atomic_write
 from ..skeleton import FPS, NUM_JOINTS
 from .loop import Stage, distributed_context, fit
 
 if TYPE_CHECKING:
     from ..style import StyleEncoder
 
-__all__ = ["train_style"]
+__all__ = ["train_style", "check_style_corpus"]
 
 
 def _features(joints: np.ndarray) -> np.ndarray:
@@ -51,6 +52,48 @@ def _load_clips(data_dir: str | Path, min_frames: int) -> tuple[list, list]:
         raise StyleError(f"{data_dir}: no training clip has the {min_frames} frames the "
                          "style window needs")
     return train, test
+
+
+def check_style_corpus(data_dir: str | Path, preset: str = "tiny", **overrides: Any
+                       ) -> tuple[str, ...]:
+    """What :func:`train_style` needs of a corpus, checked without training: SMPL-24 clips,
+    some as long as the style window, of at least 2 genres among the training clips.
+
+    ``rdkit-dance train all`` runs it before the tokenizer trains, so a corpus the style
+    encoder cannot use fails in seconds, not after the tokenizer's training.
+
+    Parameters
+    ----------
+    data_dir : str or Path
+        A corpus folder (``corpus.json``).
+    preset : {'tiny', 'paper'}
+    **overrides
+        :class:`~rdkit_dance.style.StyleConfig` fields (the window is what matters here).
+
+    Returns
+    -------
+    tuple of str
+        The training genres, sorted.
+
+    Raises
+    ------
+    StyleError
+        A clip that is not SMPL-24, no training clip as long as the window, or fewer than 2
+        genres.
+    CorpusError
+        No usable corpus at ``data_dir``.
+    """
+    from ..style import StyleConfig
+    train, _ = _load_clips(data_dir, StyleConfig.preset(preset, **overrides).window)
+    return _genres(data_dir, train)
+
+
+def _genres(data_dir: str | Path, train: Sequence) -> tuple[str, ...]:
+    genres = tuple(sorted({g for _, g, _ in train}))
+    if len(genres) < 2:
+        raise StyleError(f"{data_dir}: the style encoder needs at least 2 genres among the "
+                         f"training clips, found {list(genres)}")
+    return genres
 
 
 def _sample_windows(clips: Sequence, genres: Sequence[str], window: int, n: int,
@@ -171,10 +214,7 @@ def train_style(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
         overrides["steps"] = steps
     base = StyleConfig.preset(preset, **overrides)
     train, test = _load_clips(data_dir, base.window)
-    genres = tuple(sorted({g for _, g, _ in train}))
-    if len(genres) < 2:
-        raise StyleError(f"{data_dir}: the style encoder needs at least 2 genres among the "
-                         f"training clips, found {list(genres)}")
+    genres = _genres(data_dir, train)
     config = dataclasses.replace(base, genres=genres)
     torch.manual_seed(seed)
     model = StyleEncoder(config)
@@ -206,7 +246,6 @@ def train_style(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
     if rank == 0:
         model.save(out_dir / MODEL_FILE, extra={"metrics": {k: v for k, v in metrics.items()
                                                             if k != "history"}})
-        tmp = out_dir / (METRICS_FILE + ".tmp")
-        tmp.write_text(json.dumps(metrics, indent=1))
-        tmp.replace(out_dir / METRICS_FILE)
+        with atomic_write(out_dir / METRICS_FILE, "w") as fh:
+            fh.write(json.dumps(metrics, indent=1))
     return model

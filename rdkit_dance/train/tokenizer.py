@@ -21,6 +21,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..errors import CorpusError
+from ..fileio import atomic_write
 from ..skeleton import TOP_RATE
 from .loop import Stage, distributed_context, fit
 
@@ -232,9 +233,13 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     Raises
     ------
     CorpusError
-        No corpus at ``data_dir``, no ``train`` clips, or none as long as the window.
+        No corpus at ``data_dir``, no ``train`` clips, none as long as the window, or no
+        evaluation clip of one top code (16 frames); all checked before training starts.
     CheckpointError
-        ``out_dir`` holds the training state of another config (pass ``resume=False``).
+        ``out_dir`` holds the training state of another config or a corrupt one (pass
+        ``resume=False``), or the state cannot be written (a full disk).
+    ResumableInterrupt
+        Ctrl-C: the state was saved; calling again resumes (:func:`~rdkit_dance.train.fit`).
     ValueError
         An unknown preset or config field, or ``steps`` below the number of stages.
     """
@@ -255,6 +260,13 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
         raise CorpusError(f"{data_dir}: the corpus has no clips in the 'train' split")
     eval_split = "test" if corpus.test else "train"
     eval_clips = corpus.test or train_clips
+    # What the evaluation after training needs, checked before it (not after an hour).
+    eval_dances = [c.load_dance(fps=cfg.fps) for c in eval_clips]
+    if not any(d.n_frames >= TOP_RATE for d in eval_dances):
+        longest = max(d.n_frames for d in eval_dances)
+        raise CorpusError(f"{data_dir}: no '{eval_split}' clip has the {TOP_RATE} frames (one "
+                          f"top code) the evaluation after training needs; the longest has "
+                          f"{longest}: use longer {eval_split} clips")
     out_dir = Path(out_dir)
     rank, world, _ = distributed_context()
 
@@ -274,7 +286,6 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     tok.set_bottom_context(train_joints)
     metrics.update(evaluate_tokenizer(tok, eval_clips))
     usage = tok.code_usage(train_joints)
-    eval_dances = [c.load_dance(fps=cfg.fps) for c in eval_clips]
     test_usage = tok.code_usage([d.joints for d in eval_dances if d.n_frames >= TOP_RATE])
     for level in ("top", "bottom"):
         if level in usage:
@@ -283,7 +294,6 @@ def train_tokenizer(data_dir: str | Path, out_dir: str | Path, preset: str = "ti
     metrics["history"] = result.history
     metrics["config"] = dataclasses.asdict(cfg)
     tok.save(out_dir)
-    tmp = out_dir / "metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=1))
-    tmp.replace(out_dir / "metrics.json")
+    with atomic_write(out_dir / "metrics.json", "w") as fh:
+        fh.write(json.dumps(metrics, indent=1))
     return metrics
