@@ -122,6 +122,7 @@ def tidy(nb: "object") -> list[str]:
     for i, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
             continue
+        cell.metadata.pop("execution", None)  # run timestamps: no use to a reader
         tags = list(cell.metadata.get("tags", []))
         if "solution" in tags and "hide-input" not in tags:
             cell.metadata["tags"] = tags + ["hide-input"]
