@@ -14,12 +14,12 @@ when a bundle is loaded, not before.
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .checkpoint import read_manifest, verify_files
 from .datasets import samples_dir
 from .errors import BundleError
 
@@ -104,14 +104,10 @@ def load_bundle(folder: str | Path | None = None) -> Bundle:
     from .vqvae import Tokenizer
 
     root = Path(folder) if folder is not None else default_bundle_path()
-    manifest_path = root / MANIFEST
-    if not manifest_path.is_file():
-        raise BundleError(f"{root}: not a model bundle (no manifest.json); make one with "
-                          f"`rdkit-dance train all --data CORPUS --out {root}`")
-    try:
-        manifest = json.loads(manifest_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise BundleError(f"{manifest_path}: not valid JSON ({exc})") from None
+    # Size- and depth-bounded read; then every file the manifest lists is checked against its
+    # sha256 and size, so a damaged or swapped model file is named, not used (docs/reliability.md).
+    manifest = read_manifest(root)
+    verify_files(root, manifest)
     if manifest.get("bundle_format") != BUNDLE_FORMAT:
         raise BundleError(f"{root}: bundle format {manifest.get('bundle_format')!r}, this "
                           f"rdkit_dance reads {BUNDLE_FORMAT}; retrain with `rdkit-dance train all`")

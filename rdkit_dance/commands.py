@@ -78,7 +78,7 @@ def _cmd_render(args: Any) -> int:
     if not (video or gif or bvh):
         video = Path(args.dance).with_suffix(".mp4")
     video, gif, bvh = prepare_outputs(video, gif, bvh)
-    dance = load_dance(args.dance, fps=FPS)
+    dance = load_dance(args.dance, fps=FPS, num_joints=24)
     music = Path(args.music) if args.music else None
     if music is None and dance.music:
         # A dance file's music path may be relative to the dance file's own folder.

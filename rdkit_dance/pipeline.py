@@ -159,7 +159,9 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         Restrict the walk to key motions seen in this genre and use its mean style. Default:
         any genre, with the mean style of the genre the walk visits most.
     seed : int
-        Same inputs, seed and torch thread count -> the same dance, bitwise on CPU.
+        Same inputs and seed -> the same dance, bitwise on the same CPU and software, with
+        any torch thread count (the model stages run on one thread; the caller's setting is
+        restored afterwards).
     style_clip : Dance or np.ndarray [shape=(T, 24, 3)], optional
         "Dance like this": take the style vector from a reference clip instead of the genre.
     pinned : dict of int -> (int, int), optional
@@ -219,28 +221,37 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
                                            **dict(beat_options or {}))
     timings["beats"] = time.perf_counter() - t
 
-    # 2. Walk the transition graph: one key motion per beat.
-    t = time.perf_counter()
-    path = walk(bundle.graph, len(frames), seed=seed, temperature=temperature, genre=genre,
-                no_repeat=no_repeat, pinned=pinned, dead_end=dead_end,
-                code_vectors=tokenizer_code_vectors(bundle.tokenizer))
-    timings["walk"] = time.perf_counter() - t
+    # 2-4 on one torch thread, whatever the caller's setting: summation order then does not
+    # depend on the thread count (2 threads moved joints by up to 6e-7 m), and for models this
+    # small one thread is no slower (docs/reliability.md has the figures).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        # 2. Walk the transition graph: one key motion per beat.
+        t = time.perf_counter()
+        path = walk(bundle.graph, len(frames), seed=seed, temperature=temperature, genre=genre,
+                    no_repeat=no_repeat, pinned=pinned, dead_end=dead_end,
+                    code_vectors=tokenizer_code_vectors(bundle.tokenizer))
+        timings["walk"] = time.perf_counter() - t
 
-    # 3. Style vector, then top and bottom codes between the key motions.
-    t = time.perf_counter()
-    style, style_genre = choose_style(bundle, path.nodes, genre, style_clip)
-    torch.manual_seed(seed)
-    top, bottom = interpolate_dance(bundle.top_model, bundle.bottom_model, frames,
-                                    list(path.nodes), n_frames, style=style,
-                                    temperature=interp_temperature,
-                                    seed=seed if interp_temperature > 0 else None)
-    timings["interpolate"] = time.perf_counter() - t
+        # 3. Style vector, then top and bottom codes between the key motions.
+        t = time.perf_counter()
+        style, style_genre = choose_style(bundle, path.nodes, genre, style_clip)
+        torch.manual_seed(seed)
+        top, bottom = interpolate_dance(bundle.top_model, bundle.bottom_model, frames,
+                                        list(path.nodes), n_frames, style=style,
+                                        temperature=interp_temperature,
+                                        seed=seed if interp_temperature > 0 else None)
+        timings["interpolate"] = time.perf_counter() - t
 
-    # 4. Codes -> joints (root path from the velocity decoder), rigid bones, feet on the floor.
-    t = time.perf_counter()
-    joints = finish_joints(bundle.tokenizer.decode_chunked(top, bottom, np.zeros(3), n_frames), rigid,
-                           feet=clean_feet)
-    timings["decode"] = time.perf_counter() - t
+        # 4. Codes -> joints (root path from the velocity decoder), rigid bones, feet on the
+        # floor.
+        t = time.perf_counter()
+        joints = finish_joints(bundle.tokenizer.decode_chunked(top, bottom, np.zeros(3),
+                                                               n_frames), rigid, feet=clean_feet)
+        timings["decode"] = time.perf_counter() - t
+    finally:
+        torch.set_num_threads(threads)
     timings["total"] = time.perf_counter() - t0
 
     return dance_from_codes(joints, m, frames, top, bottom, genre or style_genre, seed,
@@ -289,6 +300,7 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     import torch
 
     from . import __version__
+    from .checkpoint import write_manifest
     from .datasets import prepare_corpus
     from .graph import build_graph_from_corpus
     from .train.interpolator import train_interpolator
@@ -347,9 +359,8 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
         "command": f"rdkit-dance train all --data {corpus.root} --preset {preset} --out "
                    f"{out_dir} --seed {seed}",
     }
-    tmp = out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=1, default=str))
-    tmp.replace(out / "manifest.json")
+    # Atomic, with the sha256 and size of every model file (checked by load_bundle).
+    write_manifest(out, json.loads(json.dumps(manifest, default=str)))
     return out
 
 

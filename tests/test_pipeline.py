@@ -54,7 +54,8 @@ def music(corpus):
 def test_manifest_records_training(bundle_dir):
     m = json.loads((Path(bundle_dir) / "manifest.json").read_text())
     assert m["preset"] == "tiny" and m["bundle_format"] == 1
-    assert set(m["training_seconds"]) == {"tokenizer", "graph", "style_and_interpolators"}
+    assert set(m["training_seconds"]) == {"check_and_beats", "tokenizer", "graph",
+                                          "style_and_interpolators"}
     assert m["data"]["genres"] == ["breaking", "house", "popping", "waltz"]
     assert "rdkit-dance train all" in m["command"]
 
@@ -273,3 +274,26 @@ def test_render_finds_music_beside_the_dance(bundle_dir, music, tmp_path):
     assert "was not found" not in r.stdout
     from rdkit_dance.animate import probe_streams
     assert probe_streams(tmp_path / "v.mp4")["audio"]
+
+
+def test_bundle_integrity_checked_on_load(bundle_dir, tmp_path):
+    import shutil
+    m = json.loads((Path(bundle_dir) / "manifest.json").read_text())
+    assert "tokenizer/tokenizer.pt" in m["files"] and "graph.json" in m["files"]
+    assert not any("train_state" in f for f in m["files"])
+    copy = tmp_path / "bundle"
+    shutil.copytree(bundle_dir, copy)
+    load_bundle(copy)                                 # intact: loads
+    graph = copy / "graph.json"
+    text = graph.read_text()
+    graph.write_text(text.replace('"count": 1', '"count": 7', 1))   # one changed number
+    with pytest.raises(BundleError, match="graph.json"):
+        load_bundle(copy)
+
+
+def test_render_refuses_a_non_smpl_dance_at_load(tmp_path):
+    from rdkit_dance import Dance
+    Dance(joints=np.zeros((30, 17, 3), np.float32), fps=60).save(tmp_path / "d17.npz")
+    r = _cli("render", tmp_path / "d17.npz", "--gif", tmp_path / "x.gif")
+    assert r.returncode == 2 and "24" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.gif").exists()
