@@ -188,7 +188,11 @@ class Notebook:
         self.wait_kernel_idle(120)
 
     def wait(self, seconds: float):
-        return self.Wait(self.driver, seconds, poll_frequency=0.25)
+        """A WebDriverWait that looks again when widgets re-render under it."""
+        from selenium.common.exceptions import StaleElementReferenceException
+
+        return self.Wait(self.driver, seconds, poll_frequency=0.25,
+                         ignored_exceptions=[StaleElementReferenceException])
 
     def kernel_status(self) -> str:
         # The toolbar's kernel status indicator carries the state in its title/aria-label.

@@ -18,6 +18,7 @@ Run: ``python -m pytest tests/browser`` (minutes; needs Debian's chromium + chro
 """
 from __future__ import annotations
 
+import re
 import statistics
 import time
 
@@ -52,7 +53,8 @@ def assert_clean(nb: Notebook, log_start: int) -> None:
 # The player
 # ---------------------------------------------------------------------------------------------
 
-def state(nb: Notebook, el) -> dict:
+def state(nb: Notebook, locate) -> dict:
+    el = locate()
     return nb.driver.execute_script("""
         const el = arguments[0], img = el.querySelector('img.rdp-picture'),
               audio = el.querySelector('audio'), slider = el.querySelector('input.rdp-slider');
@@ -63,20 +65,20 @@ def state(nb: Notebook, el) -> dict:
             play: el.querySelector('button.rdp-play').textContent});""", el)
 
 
-def click_slider_at(nb: Notebook, el, fraction: float) -> None:
+def click_slider_at(nb: Notebook, locate, fraction: float) -> None:
     """Click the slider's track at ``fraction`` of its width (a jump, as a person clicks)."""
     from selenium.webdriver.common.action_chains import ActionChains
 
-    slider = el.find_element(nb.By.CSS_SELECTOR, "input.rdp-slider")
+    slider = locate().find_element(nb.By.CSS_SELECTOR, "input.rdp-slider")
     w = slider.size["width"]
     ActionChains(nb.driver).move_to_element_with_offset(slider, int((fraction - 0.5) * (w - 16)), 0) \
         .click().perform()
 
 
-def drag_slider(nb: Notebook, el, dx: int, steps: int = 6) -> None:
+def drag_slider(nb: Notebook, locate, dx: int, steps: int = 6) -> None:
     from selenium.webdriver.common.action_chains import ActionChains
 
-    slider = el.find_element(nb.By.CSS_SELECTOR, "input.rdp-slider")
+    slider = locate().find_element(nb.By.CSS_SELECTOR, "input.rdp-slider")
     w = slider.size["width"]
     s = nb.driver.execute_script("return arguments[0].value / arguments[0].max", slider)
     chain = ActionChains(nb.driver).move_to_element_with_offset(slider, int((s - 0.5) * (w - 16)), 0)
@@ -93,13 +95,34 @@ def wait_shown(nb: Notebook, el, timeout: float = 20) -> dict:
     return state(nb, el)
 
 
-def picture(nb: Notebook, el) -> np.ndarray:
-    return screenshot(el.find_element(nb.By.CSS_SELECTOR, "img.rdp-picture"))
+def picture(nb: Notebook, locate) -> np.ndarray:
+    return screenshot(locate().find_element(nb.By.CSS_SELECTOR, "img.rdp-picture"))
+
+
+def stable_view(nb: Notebook, locate, quiet: float = 3.0, timeout: float = 60) -> None:
+    """Wait until the same element has shown the player for ``quiet`` seconds.
+
+    A box that sets its children again renders a new view of the same player (lesson 05's
+    editor does, once, after "make dance"); the old element goes stale.
+    """
+    end = time.time() + timeout
+    seen = locate()
+    while time.time() < end:
+        time.sleep(quiet)
+        now = locate()
+        if now == seen:
+            return
+        seen = now
+    raise AssertionError(f"the player's view was still being replaced after {timeout} s")
 
 
 def check_player(nb: Notebook, el, figures: dict, has_music: bool = True) -> None:
-    """Touch a Player like a person: look, scrub, drag, play; assert what the page shows."""
-    nb.scroll_to(el)
+    """Touch a Player like a person: look, scrub, drag, play; assert what the page shows.
+
+    ``el`` is a function that finds the player's element (widgets may re-render it).
+    """
+    stable_view(nb, el)
+    nb.scroll_to(el())
     s = wait_shown(nb, el, timeout=60)
     fps = 60.0
     first = picture(nb, el)
@@ -138,11 +161,10 @@ def check_player(nb: Notebook, el, figures: dict, has_music: bool = True) -> Non
     # Play: the music is the clock; the picture follows audio.currentTime.
     click_slider_at(nb, el, 0.05)
     s0 = wait_shown(nb, el)
-    play = el.find_element(nb.By.CSS_SELECTOR, "button.rdp-play")
-    play.click()
+    el().find_element(nb.By.CSS_SELECTOR, "button.rdp-play").click()
     time.sleep(4.0)
     mid = state(nb, el)
-    play.click()
+    el().find_element(nb.By.CSS_SELECTOR, "button.rdp-play").click()
     s1 = wait_shown(nb, el)
     assert "play" in s1["play"] and noise_level(picture(nb, el)) < NOISE_LIMIT
     if has_music:
@@ -156,10 +178,11 @@ def check_player(nb: Notebook, el, figures: dict, has_music: bool = True) -> Non
     assert float(s1["avOffsetP95Ms"]) <= 50, s1
 
 
-def last_player(nb: Notebook, timeout: float = 60):
-    return nb.wait(timeout).until(lambda d: (els := d.find_elements(
-        nb.By.CSS_SELECTOR, ".jp-NotebookPanel:not(.lm-mod-hidden) .rdkit-dance-player"))
-        and els[-1])
+def last_player(nb: Notebook, timeout: float = 60, within: str = ""):
+    """A function that finds the page's last player (waiting up to ``timeout`` for one)."""
+    css = f".jp-NotebookPanel:not(.lm-mod-hidden) {within} .rdkit-dance-player"
+    return lambda: nb.wait(timeout).until(lambda d: (els := d.find_elements(
+        nb.By.CSS_SELECTOR, css)) and els[-1])
 
 
 def test_lesson_00_quickstart(driver, lab):
@@ -242,19 +265,33 @@ def test_lesson_05_walk_editor(driver, lab):
                 editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-strip").get_attribute("src")[-64:]
 
         def click(css: str) -> None:
+            from selenium.common.exceptions import StaleElementReferenceException
+
             before = walk_text()
-            button = editor.find_element(nb.By.CSS_SELECTOR, css)
-            nb.scroll_to(button)
-            button.click()
+            for attempt in range(5):  # the editor re-renders its buttons after each step
+                try:
+                    button = editor.find_element(nb.By.CSS_SELECTOR, css)
+                    nb.scroll_to(button)
+                    button.click()
+                    break
+                except StaleElementReferenceException:
+                    time.sleep(0.5)
             nb.wait(60).until(lambda d: walk_text() != before)
+            time.sleep(1.0)  # let the rest of the refresh (candidates, picture) land
+
+        def beats() -> int:
+            status = editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-status").text
+            return int(re.match(r"beat (\d+)", status).group(1))
 
         strip = editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-strip")
         h0 = strip.size["height"]
         assert 0 < h0 < 300, f"the walk picture is {strip.size}"
-        for _ in range(2):  # pick the first candidate twice
+        n0 = beats()
+        for _ in range(2):  # pick the first candidate twice: the walk grows by two beats
             click(".rd-editor-candidate")
-        assert "beat 2" in editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-status").text
+        assert beats() == n0 + 2
         click(".rd-editor-undo")
+        assert beats() == n0 + 1
         click(".rd-editor-re-walk")
         strip = editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-strip")
         assert 0 < strip.size["height"] < 300 and strip.size["width"] < 2000
@@ -262,11 +299,10 @@ def test_lesson_05_walk_editor(driver, lab):
         if make:  # the editor makes the dance of its walk and plays it in the Player
             nb.scroll_to(make[0])
             make[0].click()
-            el = nb.wait(300).until(lambda d: editor.find_elements(
-                nb.By.CSS_SELECTOR, ".rdkit-dance-player"))[-1]
+            locate = last_player(nb, timeout=300, within=".rd-walk-editor")
             figures = FIGURES["05_transition_graph.ipynb"]
-            check_player(nb, el, figures,
-                         has_music=bool(el.find_elements(nb.By.CSS_SELECTOR, "audio")))
+            check_player(nb, locate, figures,
+                         has_music=bool(locate().find_elements(nb.By.CSS_SELECTOR, "audio")))
         assert_clean(nb, log_start)
     finally:
         nb.shutdown()
