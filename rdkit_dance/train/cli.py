@@ -206,10 +206,6 @@ def _add_all(train_sub: Any) -> None:
 
 def _run_all(args: argparse.Namespace) -> int:
     from ..pipeline import train_all
-    from .style import check_style_corpus
-    # The tokenizer checks its data before it trains; the style encoder would only after
-    # the tokenizer has trained: check its data now.
-    check_style_corpus(args.data, preset=args.preset)
     path = train_all(args.data, args.out, preset=args.preset, seed=args.seed,
                      tokenizer_steps=args.tokenizer_steps,
                      interpolator_steps=args.interpolator_steps, resume=not args.no_resume,

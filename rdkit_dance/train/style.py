@@ -26,7 +26,7 @@ from .loop import Stage, distributed_context, fit
 if TYPE_CHECKING:
     from ..style import StyleEncoder
 
-__all__ = ["train_style", "check_style_corpus"]
+__all__ = ["train_style"]
 
 
 def _features(joints: np.ndarray) -> np.ndarray:
@@ -52,40 +52,6 @@ def _load_clips(data_dir: str | Path, min_frames: int) -> tuple[list, list]:
         raise StyleError(f"{data_dir}: no training clip has the {min_frames} frames the "
                          "style window needs")
     return train, test
-
-
-def check_style_corpus(data_dir: str | Path, preset: str = "tiny", **overrides: Any
-                       ) -> tuple[str, ...]:
-    """What :func:`train_style` needs of a corpus, checked without training: SMPL-24 clips,
-    some as long as the style window, of at least 2 genres among the training clips.
-
-    ``rdkit-dance train all`` runs it before the tokenizer trains, so a corpus the style
-    encoder cannot use fails in seconds, not after the tokenizer's training.
-
-    Parameters
-    ----------
-    data_dir : str or Path
-        A corpus folder (``corpus.json``).
-    preset : {'tiny', 'paper'}
-    **overrides
-        :class:`~rdkit_dance.style.StyleConfig` fields (the window is what matters here).
-
-    Returns
-    -------
-    tuple of str
-        The training genres, sorted.
-
-    Raises
-    ------
-    StyleError
-        A clip that is not SMPL-24, no training clip as long as the window, or fewer than 2
-        genres.
-    CorpusError
-        No usable corpus at ``data_dir``.
-    """
-    from ..style import StyleConfig
-    train, _ = _load_clips(data_dir, StyleConfig.preset(preset, **overrides).window)
-    return _genres(data_dir, train)
 
 
 def _genres(data_dir: str | Path, train: Sequence) -> tuple[str, ...]:
