@@ -38,6 +38,7 @@ WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
 NOTE_HTML = ("<div class=\"widget-still-note\">&#9654; An interactive widget: run this lesson "
              "in JupyterLab (<code>jupyter lab notebooks/</code>) to use it.</div>")
 NBVAL_MARK = re.compile(r"^\s*#\s*NBVAL_\w+\s*\n?", re.M)
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 # The docs pages of the site, in reading order (others in docs/ follow alphabetically).
 GUIDES = ["overview", "data", "corpus", "music", "tokenizer", "graph", "interpolator",
@@ -105,7 +106,8 @@ def execute(nb_path: Path, timeout: int) -> "object":
     try:
         client.execute()
     except CellExecutionError as exc:
-        raise SiteError(f"{nb_path.name}: a cell failed, so the site is not built:\n{exc}") from None
+        plain = ANSI.sub("", str(exc))  # the traceback's terminal colours
+        raise SiteError(f"{nb_path.name}: a cell failed, so the site is not built:\n{plain}") from None
     return nb
 
 
