@@ -30,9 +30,8 @@ myst_heading_anchors = 3
 myst_dmath_double_inline = True
 
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "dev/**"]
-# Links to source files and sections other pages spell by hand: a warning each, not a
-# failure (build.py --strict turns the rest into errors).
-suppress_warnings = ["myst.xref_missing", "myst.header", "misc.highlighting_failure"]
+# No warning is suppressed: a broken link or image is a warning (build.py counts them and
+# lists them in sphinx-warnings.txt; --strict makes them errors).
 
 html_theme = "sphinx_book_theme"
 html_title = "rdkit_dance course"
