@@ -16,6 +16,7 @@ from typing import Any
 # The argument types live in rdkit_dance.cliargs (every command shares them); re-exported here.
 from .cliargs import (MAX_SEED, bundle_arg, input_file, int_range, output_dir, output_file,
                       parse_pin, positive_float, prepare_outputs, seed_arg)
+from .audio.cli import add_beat_options, beat_options_from_args
 
 __all__ = ["register_cli", "parse_pin", "seed_arg", "positive_float",
            "prepare_outputs", "MAX_SEED"]
@@ -40,11 +41,14 @@ def _cmd_generate(args: Any) -> int:
     dance = generate(music, genre=args.genre, seed=args.seed, bundle=args.models,
                      pinned=dict(args.pin) if args.pin else None,
                      temperature=args.temperature, max_duration=args.max_duration,
-                     clean_feet=not args.no_foot_lock)
+                     clean_feet=not args.no_foot_lock, beat_options=beat_options_from_args(args))
     files = export(dance, npz=out, bvh=bvh, video=video, music=music, progress=not args.quiet)
     t = dance.meta["timings_s"]
+    # Without --genre the genre is the one the walk's key motions were seen in most: it
+    # depends on the seed, not on the music (docs/data.md), so say so.
+    how = "" if args.genre else " (chosen by the walk: it changes with --seed; --genre fixes it)"
     print(f"{dance.duration:.1f} s dance, {len(dance.key_frames)} key motions, genre "
-          f"{dance.genre}, seed {dance.seed}; generated in {t['total']:.2f} s")
+          f"{dance.genre}{how}, seed {dance.seed}; generated in {t['total']:.2f} s")
     for kind, p in files.items():
         print(f"  {kind:5s} {p}")
     return 0
@@ -124,7 +128,9 @@ def register_cli(sub: Any) -> None:
     p.add_argument("music", type=input_file("music file"))
     p.add_argument("--out", required=True, type=output_file((".npz",), "dance file"),
                    help="dance file to write (.npz)")
-    p.add_argument("--genre", default=None)
+    p.add_argument("--genre", default=None,
+                   help="one of the bundle's genres (default: the genre the walk visits "
+                        "most, which depends on --seed)")
     p.add_argument("--seed", type=seed_arg, default=0, help="0 .. 2**63-1 (default 0)")
     p.add_argument("--bvh", type=output_file(), default=None, help="also write a BVH file")
     p.add_argument("--video", type=output_file(), default=None,
@@ -138,6 +144,7 @@ def register_cli(sub: Any) -> None:
                    help="use only the first seconds (> 0)")
     _foot_lock_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_beat_options(p)
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("render", help="video/GIF/BVH of an existing dance file",
