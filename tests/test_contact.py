@@ -307,12 +307,15 @@ def test_bad_beats_are_metrics_errors():
 
 # -- the pipeline flag ----------------------------------------------------------------------
 
-def test_no_foot_lock_flag_parses():
+def test_no_foot_lock_flag_parses(tmp_path):
     from rdkit_dance.commands import register_cli
     ap = argparse.ArgumentParser()
     register_cli(ap.add_subparsers(dest="cmd"))
-    assert ap.parse_args(["generate", "x.wav", "--out", "d.npz", "--no-foot-lock"]).no_foot_lock
-    assert not ap.parse_args(["generate", "x.wav", "--out", "d.npz"]).no_foot_lock
+    music = tmp_path / "x.wav"          # the music argument must exist when parsed
+    music.write_bytes(b"")
+    out = str(tmp_path / "d.npz")
+    assert ap.parse_args(["generate", str(music), "--out", out, "--no-foot-lock"]).no_foot_lock
+    assert not ap.parse_args(["generate", str(music), "--out", out]).no_foot_lock
     assert ap.parse_args(["demo", "--no-foot-lock"]).no_foot_lock
 
 
