@@ -236,9 +236,7 @@ def sphinx(src: Path, html: Path, strict: bool, log) -> int:
         raise SiteError(f"the site needs the docs extra: pip install -e '.[docs]' ({exc})") from None
     warn_file = html.parent / "sphinx-warnings.txt"
     cmd = [sys.executable, "-m", "sphinx", "-b", "html", "-q", "-c", str(HERE), "-w",
-           str(warn_file), str(src), str(html)]
-    if strict:
-        cmd[4:4] = ["-W", "--keep-going"]
+           str(warn_file)] + (["-W", "--keep-going"] if strict else []) + [str(src), str(html)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     warnings = [w for w in warn_file.read_text().splitlines() if "WARNING" in w] \
         if warn_file.exists() else []
