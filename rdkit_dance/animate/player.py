@@ -213,8 +213,17 @@ class Player:
         self._gl = gl_thread()
         opts = dict(size=self.size, view=view, follow=follow, trail=trail, shadow=shadow)
         self.view = None
+        self._loop = None
         if self.backend == "trame":
-            self.scene, self.view = self._gl.call(self._trame_scene, opts)
+            # trame renders the scene itself, on the event loop of the thread that runs the
+            # cell: the scene lives there, and our frame changes are handed to that loop.
+            import asyncio
+
+            self.scene, self.view = self._trame_scene(opts)
+            try:
+                self._loop = asyncio.get_event_loop()
+            except RuntimeError:
+                self._loop = None
         else:
             self.scene = self._gl.call(DanceScene, self.dance, **opts)
         audio, audio_type = audio_payload(self.music) if self.music is not None else (b"", "")
@@ -244,9 +253,7 @@ class Player:
         choose_gl_window()
         plotter = pv.Plotter(notebook=True, window_size=list(self.size))
         scene = DanceScene(self.dance, plotter=plotter, **opts)
-        # 'client': vtk.js draws in the browser, so rotating needs no kernel round trip and
-        # the kernel's OpenGL is never touched from trame's event loop.
-        view = plotter.show(jupyter_backend="client", return_viewer=True)
+        view = plotter.show(jupyter_backend="trame", return_viewer=True)
         if not isinstance(view, widgets.Widget):
             # pyvista fell back to a still (e.g. pv.OFF_SCREEN = True): say so, not crash.
             scene.close()
@@ -338,8 +345,16 @@ class Player:
         if f == self.frame or not 0 <= f < self.dance.n_frames:
             return
         if self.backend == "trame":
-            self._gl.call(self._move_trame, f)
+            self._on_trame_thread(self._move_trame, f)
         self.frame = f
+
+    def _on_trame_thread(self, fn: Any, *args: Any) -> None:
+        """Run ``fn`` where trame renders: at once on that thread, else through its loop."""
+        loop = self._loop
+        if loop is None or threading.current_thread() is threading.main_thread():
+            fn(*args)
+        else:
+            loop.call_soon_threadsafe(fn, *args)
 
     def _move_trame(self, i: int) -> None:
         self.scene.update(i)
@@ -354,7 +369,7 @@ class Player:
             raise IndexError(f"frame {i} out of range for a {T}-frame dance")
         i = int(i) % T
         if self.backend == "trame":
-            self._gl.call(self._move_trame, i)
+            self._on_trame_thread(self._move_trame, i)
         else:
             self._send(i, self._gl.call(self._frame_png, i))
         self.frame = i
@@ -365,6 +380,9 @@ class Player:
         T = self.dance.n_frames
         if not -T <= int(i) < T:
             raise IndexError(f"frame {i} out of range for a {T}-frame dance")
+        if self.backend == "trame":
+            raise RuntimeError("the trame view renders in trame's loop; use backend='static' "
+                               "for pictures")
         return self._gl.call(self.scene.render, int(i) % T)
 
     @property
@@ -404,7 +422,10 @@ class Player:
     def close(self) -> None:
         """Stop pre-rendering, free the plotter (on its thread) and the widgets."""
         self._closed = True
-        self._gl.call(self.scene.close)
+        if self.backend == "trame":
+            self.scene.close()
+        else:
+            self._gl.call(self.scene.close)
         if self.view is not None and hasattr(self.view, "close"):
             self.view.close()
         self._player.close()
