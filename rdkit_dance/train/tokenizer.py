@@ -48,6 +48,11 @@ class MotionWindows:
     seed : int
     fps : int
         Frame rate the clips are loaded at (resampled if needed).
+    augment : bool
+        Turn each window about the vertical axis by a random angle and mirror it left/right
+        with probability 1/2 (the same dance facing another way, or danced with the other
+        foot): what makes a small corpus of real motion capture go further
+        (``TokenizerConfig.augment``, docs/real-data.md). Off: batches are exactly as before.
 
     Raises
     ------
@@ -56,7 +61,7 @@ class MotionWindows:
     """
 
     def __init__(self, clips: Sequence[Any], window: int, batch_size: int, seed: int,
-                 fps: int) -> None:
+                 fps: int, augment: bool = False) -> None:
         import torch
         self.rel, self.vel = [], []
         for c in clips:
@@ -70,6 +75,7 @@ class MotionWindows:
             raise CorpusError(f"no training clip has {window} frames or more (the window "
                               f"length); use longer clips or a preset with a shorter window")
         self.window, self.batch_size, self.seed = window, batch_size, seed
+        self.augment = bool(augment)
         starts = np.array([len(r) - window + 1 for r in self.rel], dtype=np.float64)
         self.p = starts / starts.sum()
         self.n_starts = starts.astype(np.int64)
@@ -90,9 +96,40 @@ class MotionWindows:
             clip = rng.choice(len(self.rel), size=self.batch_size, p=self.p)
             start = (rng.random(self.batch_size) * self.n_starts[clip]).astype(np.int64)
             w = self.window
-            return {"rel": torch.stack([self.rel[c][s:s + w] for c, s in zip(clip, start)]),
-                    "vel": torch.stack([self.vel[c][s:s + w] for c, s in zip(clip, start)])}
+            rel = torch.stack([self.rel[c][s:s + w] for c, s in zip(clip, start)])
+            vel = torch.stack([self.vel[c][s:s + w] for c, s in zip(clip, start)])
+            if self.augment:  # drawn after the windows: without it, batches are unchanged
+                rel, vel = _turn_and_mirror(rel, vel, rng.uniform(0, 2 * np.pi, len(clip)),
+                                            rng.random(len(clip)) < 0.5)
+            return {"rel": rel, "vel": vel}
         return batch
+
+
+def _turn_and_mirror(rel: Any, vel: Any, angle: np.ndarray, mirror: np.ndarray
+                     ) -> tuple[Any, Any]:
+    """Windows turned about y by ``angle`` (radians) after mirroring x -> -x with the left and
+    right joints swapped where ``mirror``; rel (B, W, 3J) metres, vel (B, W, 3) m/s."""
+    import torch
+
+    from ..skeleton import LEFT_RIGHT_PAIRS
+    B, W, D = rel.shape
+    j = rel.reshape(B, W, D // 3, 3).clone()
+    v = vel.clone()
+    m = torch.from_numpy(mirror)
+    if m.any():
+        perm = list(range(D // 3))
+        for a, b in LEFT_RIGHT_PAIRS:
+            perm[a], perm[b] = b, a
+        j[m] = j[m][:, :, perm]
+        j[m, ..., 0] = -j[m, ..., 0]
+        v[m, ..., 0] = -v[m, ..., 0]
+    c = torch.from_numpy(np.cos(angle)).to(rel.dtype)[:, None, None]
+    s = torch.from_numpy(np.sin(angle)).to(rel.dtype)[:, None, None]
+    x, z = j[..., 0].clone(), j[..., 2].clone()
+    j[..., 0], j[..., 2] = c * x + s * z, -s * x + c * z
+    vx, vz = v[..., 0].clone(), v[..., 2].clone()
+    v[..., 0], v[..., 2] = c[..., 0] * vx + s[..., 0] * vz, -s[..., 0] * vx + c[..., 0] * vz
+    return j.reshape(B, W, D), v
 
 
 def _stage_module(model: Any, stage: str) -> Any:
@@ -133,7 +170,8 @@ def tokenizer_stages(config: Any, clips: Sequence[Any], seed: int = 0) -> tuple[
 
     from ..vqvae import MotionVQVAE
     cfg = config
-    data = MotionWindows(clips, cfg.window, cfg.batch_size, seed, cfg.fps)
+    data = MotionWindows(clips, cfg.window, cfg.batch_size, seed, cfg.fps,
+                         augment=getattr(cfg, "augment", False))
     torch.manual_seed(seed)
     model = MotionVQVAE(cfg)
     model.set_statistics(*data.frames())

@@ -55,6 +55,7 @@ class TokenizerConfig:
     steps_top: int = 800          # stage 1; a single-level model trains one stage of
     steps_bottom: int = 1600      # steps_top + steps_bottom steps (the same budget)
     grad_clip: float = 1.0
+    augment: bool = False         # random turns about y + left/right mirroring of windows
 
     def __post_init__(self) -> None:
         if self.levels not in (1, 2):
