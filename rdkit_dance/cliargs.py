@@ -9,7 +9,7 @@ milliseconds, not after the beats were tracked or the models trained.
 =========================  ==================================================================
 numbers                    :func:`seed_arg`, :func:`positive_int`, :func:`positive_float`,
                            :func:`nonnegative_float`, :func:`int_range`, :func:`float_range`,
-                           :func:`parse_pin`, :func:`checked`
+                           :func:`fraction`, :func:`parse_pin`, :func:`checked`
 inputs (must exist)        :func:`input_file`, :func:`input_dir`, :func:`input_path`,
                            :func:`bundle_arg`
 outputs (must be writable  :func:`output_file`, :func:`output_dir`, and, when the command
@@ -32,8 +32,9 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["MAX_SEED", "seed_arg", "positive_int", "positive_float", "nonnegative_float",
-           "int_range", "float_range", "parse_pin", "checked", "input_file", "input_dir", "input_path",
-           "bundle_arg", "output_file", "output_dir", "prepare_outputs"]
+           "int_range", "float_range", "fraction", "parse_pin", "checked", "input_file",
+           "input_dir", "input_path", "bundle_arg", "output_file", "output_dir",
+           "prepare_outputs"]
 
 #: Seeds are stored as int64 in dance files and fed to numpy/torch generators.
 MAX_SEED = 2 ** 63 - 1
@@ -127,6 +128,14 @@ def float_range(lo: float, hi: float, unit: str = "") -> Callable[[str], float]:
         return value
     parse.__name__ = f"number from {lo:g} to {hi:g}"
     return parse
+
+
+def fraction(text: str) -> float:
+    """argparse type: a share, a number in [0, 1) (held-out fractions)."""
+    value = _float(text)
+    if not 0.0 <= value < 1.0:
+        raise _Error(f"{text}: must be a number from 0 to below 1")
+    return value
 
 
 def parse_pin(text: str) -> tuple[int, tuple[int, int]]:

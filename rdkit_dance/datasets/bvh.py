@@ -261,6 +261,7 @@ def _genres_file(path: str | None) -> dict[str, str] | None:
 
 def register_cli(subparsers: Any) -> None:
     """Add ``rdkit-dance bvh-corpus BVH_DIR --out DIR [--music DIR_OR_FILE] ...``."""
+    from ..cliargs import checked, fraction, input_dir, input_file, input_path, output_dir, seed_arg
     p = subparsers.add_parser(
         "bvh-corpus", help="make a corpus folder from a folder of BVH files",
         description="Convert every .bvh under BVH_DIR (any skeleton the BVH reader maps) to "
@@ -268,20 +269,23 @@ def register_cli(subparsers: Any) -> None:
                     "name (case, spaces and underscores do not matter) and write corpus.json "
                     "with a music-disjoint train/test split. Beats are not needed: training "
                     "tracks the music once, or uses the motion's own beats.")
-    p.add_argument("bvh_dir", metavar="BVH_DIR", help="folder of .bvh files (sub-folders too)")
-    p.add_argument("--out", required=True, metavar="DIR", help="corpus folder to write")
+    p.add_argument("bvh_dir", metavar="BVH_DIR", type=input_dir("folder of .bvh files"),
+                   help="folder of .bvh files (sub-folders too)")
+    p.add_argument("--out", required=True, metavar="DIR", type=output_dir,
+                   help="corpus folder to write")
     p.add_argument("--music", metavar="DIR_OR_FILE", default=None,
+                   type=input_path("music folder or file"),
                    help="music folder matched by file name, or one audio file for every clip")
     p.add_argument("--genre", default=None,
                    help="genre of every clip (default: the sub-folder's name)")
-    p.add_argument("--genres", metavar="MAP.json", default=None,
+    p.add_argument("--genres", metavar="MAP.json", default=None, type=input_file("genre map"),
                    help="JSON object {file or stem: genre}, over --genre")
     p.add_argument("--test", nargs="+", metavar="NAME", default=None,
                    help="clips (file stems) to hold out (default: a music-disjoint split)")
-    p.add_argument("--test-fraction", type=float, default=0.2,
+    p.add_argument("--test-fraction", type=fraction, default=0.2,
                    help="share of each genre's music held out (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split")
-    p.add_argument("--scale", default="auto",
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the split")
+    p.add_argument("--scale", default="auto", type=checked(_scale_arg, "scale"),
                    help="auto (default), units, smpl or metres per file unit")
     p.add_argument("--keep-height", action="store_true",
                    help="keep the file's vertical offset instead of putting dancers on y = 0")

@@ -172,6 +172,13 @@ def _run_interpolator(args: argparse.Namespace) -> int:
     if args.no_style:
         overrides["use_style"] = False
     from ..datasets import prepare_corpus
+    from ..style import StyleEncoder
+    from ..vqvae import Tokenizer
+    # The models it starts from are checked before the corpus's beats are found (minutes for
+    # a large corpus with music to track).
+    Tokenizer.load(args.tokenizer)
+    if args.style is not None:
+        StyleEncoder.load(args.style)
     data = prepare_corpus(args.data, beat_options_from_args(args), cache_dir=args.out,
                           progress=not args.quiet, log=print)
     m = train_interpolator(data, args.tokenizer, args.out, preset=args.preset,
