@@ -1,0 +1,168 @@
+"""Real data end to end: corpora without beat times train, BVH folders become corpora, the
+ground-truth BAS needs no beat_frames (docs/real-data.md).
+
+The CMU salsa test runs only where ``../shared/data/real`` is (it is not part of the project);
+everything else makes its own data from the sample corpus.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rdkit_dance.datasets import (Clip, build_bvh_corpus, check_corpus, load_corpus,
+                                  prepare_corpus, sample_corpus_path, write_corpus)
+
+REAL = Path(os.environ.get("RDKIT_DANCE_REAL_DATA",
+                           Path(__file__).resolve().parents[2] / "shared" / "data" / "real"))
+SALSA = REAL / "cmu_salsa_bvh"
+
+
+def _beatless_copy(root: Path, seconds: float = 6.0, music_for: int = 4) -> Path:
+    """The sample corpus cut to ``seconds`` per clip with every beat removed: no beat_times
+    in the manifest, no beat_frames in the dance files; the first ``music_for`` clips keep
+    their music, the others have none (their key frames must come from the motion)."""
+    src = load_corpus(sample_corpus_path())
+    (root / "dances").mkdir(parents=True)
+    clips = []
+    for k, c in enumerate(src.clips):
+        d = c.load_dance().slice(0, int(seconds * 60))
+        d = d.replace(beat_frames=None, key_frames=None, music=None, meta={})
+        path = d.save(root / "dances" / f"{c.name}.npz")
+        clips.append(Clip(c.name, path, c.music if k < music_for else None, c.genre, c.split))
+    write_corpus(root, clips, made_by="tests/test_real_data.py")
+    return root
+
+
+@pytest.mark.slow
+def test_corpus_without_beats_trains_end_to_end(tmp_path, capsys):
+    from rdkit_dance.cli import main
+    from rdkit_dance.pipeline import generate, load_bundle
+
+    data = _beatless_copy(tmp_path / "corpus")
+    raw = json.loads((data / "corpus.json").read_text())
+    assert not any("beat_times" in c or "beat_frames" in c for c in raw["clips"])
+    out = tmp_path / "bundle"
+    rc = main(["train", "all", "--data", str(data), "--out", str(out),
+               "--tokenizer-steps", "20", "--interpolator-steps", "10"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["data"]["info"]["beats"] == {"motion": 4, "music": 4}
+    assert "check_and_beats" in m["training_seconds"]
+    # train all prints the figures it stores
+    assert f"MPJPE {100 * m['metrics']['tokenizer']['mpjpe_m']:.2f} cm" in text
+    assert "bottom interpolator: held-out greedy accuracy" in text and "copying the nearer" in text
+    assert "beats from: motion 4 clip(s), music 4 clip(s)" in text
+    # the graph got key motions from every training clip, music or not
+    assert m["graph"]["beats"] > 0 and len(m["graph"]["genres"]) == 4
+    # the beats were kept: a second run tracks nothing
+    assert (data / "beats.json").is_file()
+    rc = main(["train", "all", "--data", str(data), "--out", str(tmp_path / "bundle2"),
+               "--tokenizer-steps", "20", "--interpolator-steps", "10"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "beats: tracked" not in text and "read from beats.json" in text
+    # and the bundle makes a dance
+    bundle = load_bundle(out)
+    d = generate(load_corpus(sample_corpus_path()).test[0].music, bundle=bundle,
+                 max_duration=4.0, seed=1)
+    assert d.joints.shape[1:] == (24, 3) and np.isfinite(d.joints).all()
+
+
+@pytest.mark.slow
+def test_one_genre_corpus_trains_without_style(tmp_path):
+    from rdkit_dance.pipeline import load_bundle, train_all
+
+    src = load_corpus(sample_corpus_path())
+    root = tmp_path / "corpus"
+    (root / "dances").mkdir(parents=True)
+    clips = []
+    for c in src.clips:
+        if c.genre != "house":
+            continue
+        d = c.load_dance().slice(0, 360).replace(beat_frames=None, music=None)
+        clips.append(Clip(c.name, d.save(root / "dances" / f"{c.name}.npz"), None, "house",
+                          c.split))
+    write_corpus(root, clips)
+    lines: list[str] = []
+    out = train_all(root, tmp_path / "b", tokenizer_steps=10, interpolator_steps=5,
+                    progress=False, log=lines.append)
+    assert any("one genre (house): no style encoder" in ln for ln in lines)
+    bundle = load_bundle(out)
+    assert bundle.style is None and not bundle.top_model.config.use_style
+
+
+def test_train_commands_refuse_a_bad_corpus_before_training(tmp_path, capsys):
+    from rdkit_dance.cli import main
+    data = _beatless_copy(tmp_path / "corpus", seconds=2.0, music_for=0)
+    raw = json.loads((data / "corpus.json").read_text())
+    assert [c["split"] for c in raw["clips"]] == ["train"] * 4 + ["test"] * 4
+    raw["clips"][4]["dance"] = "dances/missing.npz"
+    raw["clips"][5]["genre"] = "tango"
+    (data / "corpus.json").write_text(json.dumps(raw))
+    for cmd in (["train", "tokenizer"], ["train", "all"]):
+        rc = main(cmd + ["--data", str(data), "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert rc == 2
+        assert "2 problems" in err and "missing.npz missing" in err and "'tango'" in err
+    assert not (tmp_path / "out" / "tokenizer").exists()
+
+
+def test_evaluate_gt_bas_without_beat_frames(tmp_path, capsys):
+    """The ground-truth row gets its BAS (and chance) from the dances' own music."""
+    import shutil
+
+    from rdkit_dance.cli import main
+    from rdkit_dance.metrics import evaluate
+    src = load_corpus(sample_corpus_path())
+    (tmp_path / "gt").mkdir()
+    (tmp_path / "music").mkdir()
+    pred, dances = [], []
+    for c in src.test[:3]:
+        d = c.load_dance().slice(0, 600)
+        shutil.copy(c.music, tmp_path / "music" / c.music.name)
+        # music stored relative to the dance file's folder, as corpus folders do
+        d.replace(beat_frames=None, music=f"../music/{c.music.name}").save(
+            tmp_path / "gt" / f"{c.name}.npz")
+        pred.append(d.save(tmp_path / f"pred_{c.name}.npz"))
+        dances.append(d)
+    rc = main(["evaluate", "--pred", *map(str, pred), "--gt", str(tmp_path / "gt"), "--json"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["gt"]["BAS"] is not None and result["gt"]["BAS_chance"] is not None
+    # the same as scoring the ground truth against its true beats, up to tracking error
+    truth = evaluate(dances, dances)["gt"]["BAS"]
+    assert result["gt"]["BAS"] == pytest.approx(truth, abs=0.08)
+    assert result["gt"]["BAS"] > result["gt"]["BAS_chance"]
+    # without any music, the ground truth has no BAS and the command says why
+    for f in (tmp_path / "gt").glob("*.npz"):
+        from rdkit_dance.formats import load_dance
+        load_dance(f).replace(music=None).save(f)
+    rc = main(["evaluate", "--pred", *map(str, pred), "--gt", str(tmp_path / "gt"), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0 and json.loads(captured.out)["gt"]["BAS"] is None
+    assert "3 of 3 ground-truth dances have no beat_frames and no music" in captured.err
+
+
+@pytest.mark.skipif(not SALSA.is_dir(), reason="../shared/data/real is not here")
+def test_bvh_corpus_on_cmu_salsa(tmp_path):
+    path = build_bvh_corpus(SALSA, tmp_path / "salsa", genre="salsa", test=["60_10_scaled"])
+    c = load_corpus(path.parent)
+    assert sorted(x.name for x in c) == ["60_01_scaled", "60_10_scaled", "61_10_scaled"]
+    assert [x.name for x in c.test] == ["60_10_scaled"] and c.genres == ["salsa"]
+    frames = {x.name: x.extra["n_frames"] for x in c}
+    assert frames == {"60_01_scaled": 1121, "60_10_scaled": 599, "61_10_scaled": 599}
+    assert all(x.extra["source_skeleton"] == "daz" and x.extra["source_fps"] == 120 for x in c)
+    d = c["60_01_scaled"].load_dance()
+    assert d.fps == 60 and d.joints[..., 1].min() == 0.0
+    height = np.median(d.joints[:, 15, 1] - d.joints[:, [7, 8, 10, 11], 1].min(1))
+    assert 1.3 < height < 1.7                     # head over the lowest foot, metres
+    assert check_corpus(c, window=64) == []
+    # no music: every clip takes key frames from the motion, a plausible beat apart
+    ready = prepare_corpus(c)
+    assert ready.info["beats"] == {"motion": 3}
+    gaps = np.diff(ready["60_01_scaled"].extra["beat_frames"])
+    assert 15 <= np.median(gaps) <= 60            # 60-240 beats per minute
