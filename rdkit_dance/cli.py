@@ -57,6 +57,17 @@ def build_parser() -> argparse.ArgumentParser:
 _USER_ERRORS = (ValueError, OSError, KeyError, LookupError)
 
 
+def _one_line(message: str) -> str:
+    """A message that lists problems on several lines ("2 problems:" then "- ..." lines), as
+    one line: ``2 problems: first; second``."""
+    out = ""
+    for line in message.splitlines():
+        line = line.strip().removeprefix("- ").strip()
+        if line:
+            out += line if not out else (" " if out.endswith(":") else "; ") + line
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -75,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        msg = "; ".join(line.strip() for line in str(msg).splitlines() if line.strip())
-        print(f"{prog}: error: {msg}", file=sys.stderr)
+        print(f"{prog}: error: {_one_line(str(msg))}", file=sys.stderr)
         return 2
     return int(rc or 0)
 
