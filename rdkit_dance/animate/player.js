@@ -8,7 +8,8 @@
 //
 // Messages, kernel -> browser: {type: "frame", frame, rendered, total} + one PNG buffer.
 // Browser -> kernel: {type: "hello"} when first shown (start pre-rendering, resend frames),
-// {type: "want", frame} (render this one next). The synced `frame` trait carries where the
+// {type: "want", frame} (render this one next), {type: "bye"} when no view is left (pause
+// pre-rendering). The synced `frame` trait carries where the
 // browser settled (after a scrub, on pause) and where Python's show_frame() wants it.
 
 const stores = new Map(); // uid -> {frames: Map(frame -> object URL), listeners: Set}
@@ -131,7 +132,7 @@ function render({ model, el }) {
   let shown = -1;          // frame whose picture is on screen
   let target = model.get("frame"); // frame the user or the music asks for
   let playing = false, t0 = 0, startFrame = 0, rafId = 0;
-  let wantSent = -1, scrubStart = null, playStats = [];
+  let wantSent = -1, scrubStart = null, moveStart = null, playStats = [];
 
   const snap = (f) => Math.max(0, Math.min(T - 1, Math.round(f / step) * step));
   const now = () => performance.now() / 1000;
@@ -154,16 +155,35 @@ function render({ model, el }) {
         shown = f;
         img.src = url;
       }
-    } else if (wantSent !== f) {
-      wantSent = f;
-      model.send({ type: "want", frame: f });
+    } else {
+      if (wantSent !== f) {
+        wantSent = f;
+        model.send({ type: "want", frame: f });
+      }
+      const near = nearest(f); // meanwhile the closest frame here, so the picture moves at once
+      if (near !== null && near !== shown) {
+        shown = near;
+        img.src = store.frames.get(near);
+      }
     }
+  }
+
+  function nearest(f) {
+    let best = null;
+    for (const k of store.frames.keys()) {
+      if (best === null || Math.abs(k - f) < Math.abs(best - f)) best = k;
+    }
+    return best;
   }
 
   if (img) {
     img.addEventListener("load", () => {
       // Measurements for the browser tests (docs/animation.md): scrub latency and, during
       // play, how far the picture is from the music when it appears.
+      if (moveStart !== null) { // the picture moved (maybe to the nearest frame here)
+        el.dataset.movedMs = (performance.now() - moveStart).toFixed(1);
+        moveStart = null;
+      }
       if (scrubStart !== null && shown === target) {
         el.dataset.scrubMs = (performance.now() - scrubStart).toFixed(1);
         scrubStart = null;
@@ -186,7 +206,7 @@ function render({ model, el }) {
 
   function seek(f, fromUser) {
     f = Math.max(0, Math.min(T - 1, f));
-    if (fromUser) scrubStart = performance.now();
+    if (fromUser) scrubStart = moveStart = performance.now();
     slider.value = f;
     if (audio) audio.currentTime = f / fps;
     startFrame = f;
@@ -281,6 +301,7 @@ function render({ model, el }) {
   model.on("change:frame", onModelFrame);
 
   seek(target, false);
+  store.views = (store.views || 0) + 1;
   if (!store.hello) { // first view of this player: start the kernel's pre-rendering
     store.hello = true;
     model.send({ type: "hello" });
@@ -290,6 +311,11 @@ function render({ model, el }) {
     pause();
     store.listeners.delete(onFrame);
     model.off("change:frame", onModelFrame);
+    store.views -= 1;
+    if (store.views === 0) { // no view left (the cell ran again, say): stop pre-rendering
+      store.hello = false;
+      model.send({ type: "bye" });
+    }
   };
 }
 

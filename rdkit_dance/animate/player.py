@@ -208,6 +208,7 @@ class Player:
         self._want: int | None = None                # newest frame the browser asked for
         self._serving = False
         self._prerendering = False
+        self._paused = False                         # no view in any browser: no pre-rendering
         self._head = 0                               # where pre-rendering goes on from
         self._closed = False
         self._gl = gl_thread()
@@ -300,18 +301,25 @@ class Player:
         return None
 
     def _prerender_step(self) -> None:
-        f = None if self._closed else self._next_missing()
+        with self._lock:
+            if self._closed or self._paused:
+                self._prerendering = False
+                return
+        f = self._next_missing()
         if f is None:
-            self._prerendering = False
+            with self._lock:
+                self._prerendering = False
             return
         self._send(f, self._frame_png(f))
         self._head = f + self.step
         self._gl.submit(self._prerender_step, priority=1)
 
     def _start_prerender(self) -> None:
-        if self.backend != "static" or self._prerendering:
-            return
-        self._prerendering = True
+        with self._lock:
+            self._paused = False
+            if self.backend != "static" or self._prerendering:
+                return
+            self._prerendering = True
         self._gl.submit(self._prerender_step, priority=1)
 
     def _resend(self) -> None:
@@ -330,6 +338,9 @@ class Player:
         if kind == "hello" and self.backend == "static":
             self._gl.submit(self._resend, priority=0)
             self._start_prerender()
+        elif kind == "bye":
+            with self._lock:
+                self._paused = True
         elif kind == "want" and self.backend == "static":
             f = int(content.get("frame", 0))
             if 0 <= f < self.dance.n_frames:
@@ -401,13 +412,14 @@ class Player:
     def prerender(self, timeout: float | None = None) -> None:
         """Render every frame that play shows now (the browser starts this by itself).
 
-        Blocks until done or ``timeout`` seconds; frames go to the browser as they come.
+        Blocks until done (or paused: no view left in the browser) or ``timeout`` seconds;
+        frames go to the browser as they come.
         """
         self._start_prerender()
         done = threading.Event()
 
         def check() -> None:
-            if self._next_missing() is None or self._closed:
+            if self._closed or not self._prerendering or self._next_missing() is None:
                 done.set()
             else:
                 self._gl.submit(check, priority=2)  # after the queued pre-render steps

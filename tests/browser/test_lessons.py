@@ -132,7 +132,7 @@ def check_player(nb: Notebook, el, figures: dict, has_music: bool = True) -> Non
     # A scrub before pre-rendering got there: the kernel renders the frame on demand.
     click_slider_at(nb, el, 0.8)
     s = wait_shown(nb, el)
-    cold = float(s["scrubMs"])
+    cold, moved = float(s["scrubMs"]), float(s.get("movedMs", "nan"))
     scrubbed = picture(nb, el)
     assert noise_level(scrubbed) < NOISE_LIMIT, "a scrubbed frame is noise"
     assert np.abs(scrubbed.astype(int) - first.astype(int)).mean() > 1.0, "scrub changed nothing"
@@ -154,6 +154,7 @@ def check_player(nb: Notebook, el, figures: dict, has_music: bool = True) -> Non
     s = wait_shown(nb, el)
     warm.append(float(s["scrubMs"]))
     figures["scrub ms, frame not rendered yet"] = cold
+    figures["scrub ms, picture first moves (nearest frame there)"] = moved
     figures["scrub ms, median"] = statistics.median(warm)
     figures["scrub ms, max"] = max(warm)
     assert max(warm) <= 100, f"scrub latencies {warm} ms"
