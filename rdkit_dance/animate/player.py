@@ -47,7 +47,7 @@ AUDIO_TYPES = {".wav": "audio/wav", ".mp3": "audio/mpeg", ".ogg": "audio/ogg",
 
 
 def trame_available() -> bool:
-    """Whether pyvista can show an interactive trame view here (``pip install 'pyvista[jupyter]'``)."""
+    """Whether pyvista can show an interactive trame view (``pip install 'pyvista[jupyter]'``)."""
     import importlib.util
 
     import pyvista as pv
@@ -120,6 +120,11 @@ def _widget_class() -> type:
     return PlayerWidget
 
 
+def _frame_list(frames: Any) -> list[int]:
+    """Frame indices as plain ints for the widget (none: an empty list)."""
+    return [] if frames is None else [int(f) for f in np.asarray(frames).ravel()]
+
+
 def _theme_backend() -> str | None:
     """pyvista's jupyter backend setting (``pv.set_jupyter_backend``); None = auto."""
     import pyvista as pv
@@ -187,7 +192,8 @@ class Player:
     """
 
     def __init__(self, dance: Dance | np.ndarray, music: str | Path | None = None,
-                 size: Sequence[int] = (480, 360), view: str | tuple[float, float] = "three_quarter",
+                 size: Sequence[int] = (480, 360),
+                 view: str | tuple[float, float] = "three_quarter",
                  follow: bool | None = None, trail: bool = True, shadow: bool = True,
                  playback_fps: float = 30.0, backend: str | None = None,
                  cache_frames: int = 2400) -> None:
@@ -231,8 +237,8 @@ class Player:
         self._player = widget_class(
             uid=uuid.uuid4().hex, n_frames=T, fps=float(self.dance.fps), step=self.step,
             width=self.size[0], height=self.size[1],
-            beat_frames=[int(f) for f in (self.dance.beat_frames if self.dance.beat_frames is not None else [])],
-            key_frames=[int(f) for f in (self.dance.key_frames if self.dance.key_frames is not None else [])],
+            beat_frames=_frame_list(self.dance.beat_frames),
+            key_frames=_frame_list(self.dance.key_frames),
             audio=audio, audio_type=audio_type, show_picture=self.backend == "static",
             cache_frames=self._cache_frames)
         self._player.on_msg(self._on_msg)

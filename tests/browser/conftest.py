@@ -65,4 +65,5 @@ def pytest_terminal_summary(terminalreporter):
     if FIGURES:
         terminalreporter.section("browser figures (docs/animation.md)")
         for lesson, figs in FIGURES.items():
-            terminalreporter.write_line(f"{lesson}: " + ", ".join(f"{k} {v}" for k, v in figs.items()))
+            line = ", ".join(f"{k} {v}" for k, v in figs.items())
+            terminalreporter.write_line(f"{lesson}: {line}")

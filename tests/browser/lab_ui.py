@@ -79,7 +79,8 @@ class Lab:
         for var in ("MPLBACKEND", "PYVISTA_OFF_SCREEN"):
             env.pop(var, None)
         # The kernels import the checkout under test, whatever is installed.
-        env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        paths = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + paths)
         cmd = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ServerApp.ip=127.0.0.1",
                f"--ServerApp.port={self.port}", f"--IdentityProvider.token={self.token}",
                f"--ServerApp.root_dir={self.root}", "--ServerApp.port_retries=0"]
@@ -139,7 +140,8 @@ def start_chromium(scratch: Path):
                  "--disable-dev-shm-usage", f"--user-data-dir={scratch / 'chromium-profile'}"):
         opts.add_argument(flag)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    service = Service(executable_path=str(CHROMEDRIVER), log_output=str(scratch / "chromedriver.log"))
+    service = Service(executable_path=str(CHROMEDRIVER),
+                      log_output=str(scratch / "chromedriver.log"))
     driver = webdriver.Chrome(service=service, options=opts)
     driver.set_script_timeout(60)
     return driver
@@ -197,7 +199,8 @@ class Notebook:
     def kernel_status(self) -> str:
         # The toolbar's kernel status indicator carries the state in its title/aria-label.
         return self.driver.execute_script("""
-            const el = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook-ExecutionIndicator');
+            const el = document.querySelector(
+                '.jp-NotebookPanel:not(.lm-mod-hidden) .jp-Notebook-ExecutionIndicator');
             return el ? (el.getAttribute('data-status') || el.title || '') : '';""") or ""
 
     def wait_kernel_idle(self, seconds: float) -> None:
@@ -229,12 +232,14 @@ class Notebook:
 
     def _prompts(self) -> list[str]:
         return self.driver.execute_script("""
-            return [...document.querySelectorAll('.jp-NotebookPanel:not(.lm-mod-hidden) .jp-CodeCell .jp-InputArea-prompt')]
+            return [...document.querySelectorAll(
+                '.jp-NotebookPanel:not(.lm-mod-hidden) .jp-CodeCell .jp-InputArea-prompt')]
                    .map(e => e.textContent.trim());""")
 
     def _all_ran(self) -> bool:
         prompts = self._prompts()
-        return bool(prompts) and all(p.startswith("[") and p[1:-2].strip().isdigit() for p in prompts) \
+        numbered = all(p.startswith("[") and p[1:-2].strip().isdigit() for p in prompts)
+        return bool(prompts) and numbered \
             and "idle" in self.kernel_status().lower()
 
     def errors_shown(self) -> list[str]:
@@ -242,14 +247,18 @@ class Notebook:
         return self.driver.execute_script("""
             const panel = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
             const out = [];
-            for (const e of panel.querySelectorAll('.jp-RenderedText[data-mime-type="application/vnd.jupyter.stderr"], .jp-OutputArea-output[data-mime-type="application/vnd.jupyter.error"]'))
+            const bad = '.jp-RenderedText[data-mime-type="application/vnd.jupyter.stderr"], '
+                      + '.jp-OutputArea-output[data-mime-type="application/vnd.jupyter.error"]';
+            for (const e of panel.querySelectorAll(bad))
               if (/Error|Traceback/.test(e.textContent)) out.push(e.textContent.slice(0, 500));
             for (const e of panel.querySelectorAll('.jp-OutputArea-output'))
-              if (e.textContent.includes('Error displaying widget')) out.push(e.textContent.slice(0, 300));
+              if (e.textContent.includes('Error displaying widget'))
+                out.push(e.textContent.slice(0, 300));
             return out;""")
 
     def find(self, css: str, timeout: float = 30):
-        return self.wait(timeout).until(self.EC.presence_of_element_located((self.By.CSS_SELECTOR, css)))
+        located = self.EC.presence_of_element_located((self.By.CSS_SELECTOR, css))
+        return self.wait(timeout).until(located)
 
     def scroll_to(self, element) -> None:
         self.driver.execute_script("arguments[0].scrollIntoView({block: 'center'});", element)

@@ -71,8 +71,8 @@ def click_slider_at(nb: Notebook, locate, fraction: float) -> None:
 
     slider = locate().find_element(nb.By.CSS_SELECTOR, "input.rdp-slider")
     w = slider.size["width"]
-    ActionChains(nb.driver).move_to_element_with_offset(slider, int((fraction - 0.5) * (w - 16)), 0) \
-        .click().perform()
+    x = int((fraction - 0.5) * (w - 16))  # offsets from the centre; 16 px of thumb
+    ActionChains(nb.driver).move_to_element_with_offset(slider, x, 0).click().perform()
 
 
 def drag_slider(nb: Notebook, locate, dx: int, steps: int = 6) -> None:
@@ -81,7 +81,8 @@ def drag_slider(nb: Notebook, locate, dx: int, steps: int = 6) -> None:
     slider = locate().find_element(nb.By.CSS_SELECTOR, "input.rdp-slider")
     w = slider.size["width"]
     s = nb.driver.execute_script("return arguments[0].value / arguments[0].max", slider)
-    chain = ActionChains(nb.driver).move_to_element_with_offset(slider, int((s - 0.5) * (w - 16)), 0)
+    x = int((s - 0.5) * (w - 16))
+    chain = ActionChains(nb.driver).move_to_element_with_offset(slider, x, 0)
     chain.click_and_hold()
     for _ in range(steps):
         chain.move_by_offset(dx // steps, 0).pause(0.05)
@@ -262,8 +263,9 @@ def test_lesson_05_walk_editor(driver, lab):
         nb.scroll_to(editor)
 
         def walk_text() -> str:
-            return editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-status").text + " | " + \
-                editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-strip").get_attribute("src")[-64:]
+            status = editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-status").text
+            strip = editor.find_element(nb.By.CSS_SELECTOR, ".rd-editor-strip")
+            return status + " | " + strip.get_attribute("src")[-64:]
 
         def click(css: str) -> None:
             from selenium.common.exceptions import StaleElementReferenceException
