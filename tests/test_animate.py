@@ -494,3 +494,46 @@ def test_follow_path_smoothing_keeps_a_steady_walk_exact():
     err = np.abs(animate.smooth_path(jitter, sigma=30.0) - walk)
     assert err[60:-60].max() < 0.002
     assert err.max() < 0.025  # at the ends the wobble is damped, not removed: pinned to the dancer
+
+
+def browser_says(player, content: dict) -> None:
+    """Deliver a message as the browser half would (through the widget's comm)."""
+    comm = player.widget.comm
+    comm.handle_msg({"content": {"comm_id": comm.comm_id,
+                                 "data": {"method": "custom", "content": content}},
+                     "buffers": []})
+
+
+def wait_for(condition, timeout: float = 60.0) -> None:
+    import time
+
+    end = time.time() + timeout
+    while not condition():
+        assert time.time() < end, "timed out"
+        time.sleep(0.05)
+
+
+def test_player_answers_the_browser(rendering, dance, monkeypatch):
+    # What player.js sends: "want" a frame (a scrub), "hello" (first shown: pre-render and
+    # send every frame play shows), "bye" (no view left: stop pre-rendering).
+    pytest.importorskip("anywidget")
+    player = animate.Player(dance, size=(96, 64), playback_fps=15, backend="static")
+    try:
+        sent = []
+        monkeypatch.setattr(player.widget, "send",
+                            lambda content, buffers=None: sent.append((content, buffers)))
+        browser_says(player, {"type": "want", "frame": 21})  # off the play grid
+        wait_for(lambda: any(c["frame"] == 21 for c, _ in sent))
+        content, buffers = next((c, b) for c, b in sent if c["frame"] == 21)
+        assert np.array_equal(decode_png(buffers[0]), player.render(21))
+        assert content["total"] == 15 and player.rendered == 1  # frame 0 only, so far
+        browser_says(player, {"type": "hello"})
+        wait_for(lambda: player.rendered == 15)
+        wait_for(lambda: {c["frame"] for c, _ in sent} >= set(range(0, 60, 4)))
+        assert max(c["rendered"] for c, _ in sent) == 15
+        browser_says(player, {"type": "bye"})
+        browser_says(player, {"type": "want", "frame": 99})   # out of range: ignored
+        browser_says(player, {"type": "no such thing"})
+        assert player.frame == 0
+    finally:
+        player.close()
