@@ -584,8 +584,9 @@ def test_cli_build_summary_walk(tmp_path, capsys):
     assert run("graph", "walk", str(out), "--beats", "6", "--pin", "3=2,0", "--json") == 0
     w = json.loads(capsys.readouterr().out)
     assert len(w["nodes"]) == 6 and w["nodes"][3] == [2, 0]
-    with pytest.raises(GraphError, match="BEAT=TOP,BOTTOM"):
+    with pytest.raises(SystemExit):  # refused by the parser, before the graph is read
         run("graph", "walk", str(out), "--beats", "6", "--pin", "3:2,0")
+    assert "expected BEAT=TOP,BOTTOM" in capsys.readouterr().err
 
 
 # -- the teaching check on a real (small) sample corpus ------------------------------------------
