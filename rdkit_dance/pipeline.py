@@ -265,7 +265,7 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
               tokenizer_steps: int | None = None, style_steps: int | None = None,
               interpolator_steps: int | None = None, progress: bool = True,
               resume: bool = True, beat_options: Mapping[str, Any] | None = None,
-              log: Any = None) -> Path:
+              log: Any = None, tokenizer_options: Mapping[str, Any] | None = None) -> Path:
     """Train every model on a corpus folder and write a bundle (``rdkit-dance train all``).
 
     First the whole corpus is checked and every clip gets its beats
@@ -284,6 +284,9 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
         tracked (:func:`rdkit_dance.audio.beat_options_from_args`).
     log : callable, optional
         Receives a line per beat-finding decision (default: none).
+    tokenizer_options : dict, optional
+        :class:`~rdkit_dance.vqvae.TokenizerConfig` fields over the preset's (e.g.
+        ``{"augment": True}``; benchmarks/bench_real.py).
 
     Returns
     -------
@@ -312,7 +315,9 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     # The whole corpus is checked, and every clip gets its beats, before any training.
-    corpus = prepare_corpus(data_dir, beat_options, window=TokenizerConfig.preset(preset).window,
+    tok_options = dict(tokenizer_options or {})
+    corpus = prepare_corpus(data_dir, beat_options,
+                            window=TokenizerConfig.preset(preset, **tok_options).window,
                             cache_dir=out, progress=progress, log=log)
     out.mkdir(parents=True, exist_ok=True)
     seconds["check_and_beats"] = time.perf_counter() - t
@@ -320,7 +325,8 @@ def train_all(data_dir: str | Path, out_dir: str | Path, preset: str = "tiny", s
 
     t = time.perf_counter()
     tok_metrics = train_tokenizer(data_dir, out / "tokenizer", preset=preset, seed=seed,
-                                  steps=tokenizer_steps, resume=resume, progress=progress)
+                                  steps=tokenizer_steps, resume=resume, progress=progress,
+                                  **tok_options)
     seconds["tokenizer"] = time.perf_counter() - t
 
     t = time.perf_counter()
