@@ -704,7 +704,10 @@ def test_evaluate_beats_and_inputs():
 # ==== command line ====
 def _cli(monkeypatch, argv):
     from rdkit_dance import cli
-    return cli.main(argv)
+    try:
+        return cli.main(argv)
+    except SystemExit as exc:  # refused by the parser (a missing --pred, ...)
+        return exc.code
 
 
 def _write(folder: Path, dances):
@@ -762,7 +765,7 @@ def test_cli_bad_input(tmp_path, monkeypatch, capsys):
     (tmp_path / "empty").mkdir()
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     cases = [
-        (["--pred", str(tmp_path / "missing"), "--gt", str(gt)], "no such file or directory"),
+        (["--pred", str(tmp_path / "missing"), "--gt", str(gt)], "missing: no such file or"),
         (["--pred", str(tmp_path / "empty"), "--gt", str(gt)], "no *.npz files"),
         (["--pred", str(one), "--gt", str(gt)], "need at least 2"),
         (["--pred", str(tmp_path / "junk.npz"), str(gt / "d0.npz"), "--gt", str(gt)],

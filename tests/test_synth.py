@@ -419,24 +419,19 @@ def test_cli_synth(tmp_path, capsys):
 @pytest.mark.parametrize("argv, match", [
     (["--clips", "0"], "--clips: must be at least 1"),
     (["--clips", "many"], "--clips: expected a whole number"),
-    (["--duration", "abc"], "--duration: invalid float"),
+    (["--duration", "abc"], "--duration: 'abc' is not a number"),
+    (["--duration", "0.5"], "--duration: 0.5: must be from 2 to 600 seconds"),
+    (["--out", "{tmp}/file/sub"], "file is a file, not a folder"),
     (["--format", "mp4"], "--format: invalid choice"),
 ])
 def test_cli_synth_bad_arguments(tmp_path, capsys, argv, match):
+    # Refused by the parser, before anything is made (one line, exit 2).
+    (tmp_path / "file").write_text("x")
     with pytest.raises(SystemExit) as exc:
-        main(["synth", "--out", str(tmp_path / "c")] + argv)
-    assert exc.value.code == 2 and match in capsys.readouterr().err
-
-
-def test_cli_synth_errors_are_one_line(tmp_path, capsys):
-    blocker = tmp_path / "file"
-    blocker.write_text("x")
-    assert main(["synth", "--out", str(blocker / "sub"), "--clips", "1"]) == 2
+        main(["synth", "--out", str(tmp_path / "c")] + [a.format(tmp=tmp_path) for a in argv])
     err = capsys.readouterr().err.strip()
-    assert err.startswith("rdkit-dance synth: error:") and "cannot write the corpus" in err
-    assert "\n" not in err
-    assert main(["synth", "--out", str(tmp_path / "c"), "--duration", "0.5"]) == 2
-    assert "duration must be between 2 and 600" in capsys.readouterr().err
+    assert exc.value.code == 2 and match in err and "\n" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
 # ----------------------------------------------------------------------------- committed samples
