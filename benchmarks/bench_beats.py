@@ -12,8 +12,9 @@ Sections (all by default; pick some with ``--sections``):
 - ``corpus``: the sample corpus ``rdkit-dance synth`` makes with its defaults (24 clips),
   each clip's music file against the true beats in ``corpus.json``.
 - ``hard``: the triple-metre ``slow_waltz`` (8th notes as busy as the beats) at 80-100 BPM,
-  and tracks whose tempo swings +-15 % over 12 s (:func:`rdkit_dance.synth_music.vary_tempo`);
-  true beats known.
+  tracks whose tempo swings +-15 % over 12 s (:func:`rdkit_dance.synth_music.vary_tempo`),
+  and duple tracks whose pulse invites a triple grouping (``shuffle`` in triplet 8ths,
+  ``tresillo`` with a 3 + 3 + 2 accent); true beats known.
 - ``real``: the recordings in ``../shared/data/real/music`` (no true beats): our tempo and
   beats against ``librosa.beat.beat_track`` with its defaults (F of our beats against
   librosa's, no seconds skipped), the range of our tempo path, beat clarity, and how many
@@ -31,6 +32,7 @@ Usage::
     python benchmarks/bench_beats.py                      # every section
     python benchmarks/bench_beats.py --sections real --clicks /tmp/clicks
     python benchmarks/bench_beats.py --sections grid --hop 512 --n-fft 2048
+    python benchmarks/bench_beats.py --metre-fit 0        # without the metre factor
     python benchmarks/bench_beats.py --long 60            # hour-long file: time and memory
 """
 from __future__ import annotations
@@ -168,14 +170,22 @@ def run_hard(cfg: BeatConfig) -> dict:
             tr = vary_tempo(synth_music(style, tempo, duration=40.0, seed=1), 0.15, 12.0)
             found, beats = _track(tr.y, tr.sr, cfg, style)
             rows.append((f"{style} +-15 %", tempo, found, beat_f_measure(tr.beat_times, beats)))
+    # Duple metre whose pulse invites a triple grouping: triplet 8ths (shuffle) and a
+    # 3 + 3 + 2 accent (tresillo).
+    for style, tempos in (("shuffle", (70, 85, 100, 115, 130, 145, 160)),
+                          ("tresillo", (90, 100, 110, 120, 130))):
+        for tempo in tempos:
+            tr = synth_music(style, tempo, duration=30.0, seed=tempo)
+            found, beats = _track(tr.y, tr.sr, cfg, style)
+            rows.append((f"{style} 4/4", tempo, found, beat_f_measure(tr.beat_times, beats)))
     print(f"{'track':16s} {'tempo':>5s} {'found':>6s} {'F':>6s}")
     for name, tempo, found, sc in rows:
         print(f"{name:16s} {tempo:5d} {found:6.1f} {sc.f_measure:6.3f}")
     out = {}
-    for kind in ("slow_waltz", "+-15 %"):
+    for kind in ("slow_waltz", "+-15 %", "shuffle", "tresillo"):
         sub = [r for r in rows if kind in r[0]]
         f = np.array([r[3].f_measure for r in sub])
-        ok = np.mean([abs(r[2] / r[1] - 1) <= (0.05 if kind == "slow_waltz" else 0.1)
+        ok = np.mean([abs(r[2] / r[1] - 1) <= (0.1 if kind == "+-15 %" else 0.05)
                       for r in sub])
         print(f"  {kind}: {len(sub)} tracks, mean F {f.mean():.3f}, min F {f.min():.3f}, "
               f"tempo right on {100 * ok:.0f} %")
@@ -355,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tempo-range", nargs=2, type=float, default=None)
     ap.add_argument("--std-bpm", type=float, default=None)
     ap.add_argument("--min-clarity", type=float, default=None)
+    ap.add_argument("--metre-fit", type=float, default=None,
+                    help="BeatConfig.metre_fit (0: the tracker before the metre factor)")
     ap.add_argument("--long", type=float, default=None, metavar="MINUTES",
                     help="instead: time and memory of load_music on a file this long")
     ap.add_argument("--suffix", default=".flac", help="file type for --long")
@@ -374,6 +386,7 @@ def main(argv: list[str] | None = None) -> int:
         changes = {k: v for k, v in dict(hop_length=args.hop, n_fft=args.n_fft,
                                          start_bpm=args.start_bpm, std_bpm=args.std_bpm,
                                          min_clarity=args.min_clarity,
+                                         metre_fit=args.metre_fit,
                                          tempo_range=tuple(args.tempo_range)
                                          if args.tempo_range else None).items()
                    if v is not None}

@@ -231,6 +231,51 @@ def test_triple_metre_keeps_the_quarter_note_beat(tempo):
     assert beat_f_measure(tr.beat_times, beats).f_measure >= 0.95
 
 
+@pytest.mark.parametrize("tempo", [70.0, 100.0, 130.0, 160.0])
+def test_duple_shuffle_keeps_its_quarter_note_beat(tempo):
+    # 4/4 in triplet 8ths: kick on 1 and 3, snare backbeat, hats on the beat and the last
+    # triplet. Its pulse is the triplet, so 4 triplets (3/4 of the tempo, three of them to
+    # the 12-triplet bar) is a level a metrical comb can take for the beat; the quarter note
+    # (3 triplets) is what a listener claps.
+    tr = synth_music("shuffle", tempo, duration=24.0, seed=int(tempo))
+    assert tr.meter == 4
+    found, beats = beat_track(tr.y, tr.sr)
+    assert abs(found / tempo - 1) < 0.03, found
+    assert beat_f_measure(tr.beat_times, beats).f_measure >= 0.95
+
+
+@pytest.mark.parametrize("tempo", [90.0, 100.0, 110.0])
+def test_tresillo_accent_keeps_the_duple_beat(tempo):
+    # Kick, bass and chords play 3 + 3 + 2 sixteenths in every half bar, with a backbeat:
+    # sixteenths 3 apart repeat more than neighbouring beats do, and without the metre fit
+    # (BeatConfig.metre_fit=0, the tracker before it) these tracks went to 4/3 of their
+    # tempo (120, 133, 147 BPM), as librosa.beat.beat_track does on the shared country song.
+    tr = synth_music("tresillo", tempo, duration=24.0, seed=int(tempo))
+    found, beats = beat_track(tr.y, tr.sr)
+    assert abs(found / tempo - 1) < 0.03, found
+    assert beat_f_measure(tr.beat_times, beats).f_measure >= 0.95
+    before, _ = beat_track(tr.y, tr.sr, BeatConfig(metre_fit=0))
+    assert abs(before / tempo - 4 / 3) < 0.05, before        # the failure this guards
+
+
+def test_metre_fit_marks_levels_that_cut_across_the_bar():
+    # metre_fit in [0, 1]: 1 at the beat (its multiples make the bar), low at 3 sixteenths
+    # of the tresillo (no whole number of them makes the half bar); off with metre_fit=0.
+    from rdkit_dance.audio.tempo import local_autocorrelation, metre_fit
+    tr = synth_music("tresillo", 100.0, duration=20.0, seed=1)
+    env, _ = onset_envelope(tr.y, SR)
+    acf, _ = local_autocorrelation(env, SR)
+    inner = acf[6:-6]                                   # windows wholly inside the track
+    fps = SR / 256
+    period = 60 * fps / np.array([100.0, 400 / 3])      # the beat, 3 sixteenths
+    fit = metre_fit(inner, period, SR)
+    assert fit.shape == (len(inner), 2) and np.all((fit >= 0) & (fit <= 1))
+    assert np.median(fit[:, 0]) > 0.9 and np.median(fit[:, 1]) < 0.5
+    assert np.all(metre_fit(inner, period, SR, BeatConfig(metre_fit=0)) == 1.0)
+    with pytest.raises(AudioError, match="metre_fit must be a number >= 0"):
+        BeatConfig(metre_fit=-1)
+
+
 @pytest.mark.parametrize("style, tempo", [("waltz", 90.0), ("house", 120.0), ("popping", 96.0)])
 def test_expressive_tempo_is_followed(style, tempo):
     # The tempo swings +-15 % every 12 s (rubato): one fixed tempo drifts off the beats by
@@ -279,6 +324,26 @@ def test_real_recordings_get_beats():
     vibe = next(f for f in files if "Vibe_Ace" in f.name)
     m = load_music(vibe, keep_audio=0)
     assert abs(m.tempo / 129.2 - 1) < 0.03          # librosa.beat.beat_track: 129.2 BPM
+
+
+@pytest.mark.skipif(not REAL_MUSIC.is_dir(), reason="shared real recordings not here")
+def test_real_country_song_keeps_its_duple_beat():
+    # Karissa Hobbs, "Let's Go Fishin'" (README: steady-beat folk/country song). Evidence
+    # (docs/music.md, "Which beat is right"): its onsets come on a rock-steady pulse of
+    # 0.1695 s (354 a minute, no swing: every pulse at the same place of the fold); folding
+    # the onset envelope on k pulses, the variance added at k = 2, 4, 8, 16 is 24, 27, 105,
+    # 51 (x 1e-3) against 8 at k = 3, so the music groups its pulses in 2s up to an
+    # 8-pulse (1.36 s) cycle accented 3 + 3 + 2. Our 88.5 BPM is 4 pulses (two beats to the
+    # cycle); librosa.beat.beat_track's 117.5 is 3 pulses, which no whole number of beats
+    # fits into the cycle. Our beats also sit on stronger onsets (mean onset strength at
+    # the beats 3.9 x the track's mean against 3.0; the loudest 5 % of percussive onsets
+    # within 70 ms of a beat 2.3 x chance against 1.8 x).
+    f = next(REAL_MUSIC.glob("Karissa_Hobbs*.ogg"))
+    m = load_music(f, keep_audio=0)
+    assert abs(m.tempo / 88.5 - 1) < 0.02, m.tempo
+    pulse = 0.16948
+    phase = (np.diff(m.beat_times) / pulse)
+    assert np.median(phase) == pytest.approx(4.0, abs=0.05)     # 4 pulses per beat
 
 
 # ----------------------------------------------------------------------------- Music

@@ -64,6 +64,14 @@ class BeatConfig:
         Weight of the better of the 2x and 3x beat periods in a tempo's score (its beats
         grouped in twos or threes), against 1 for the period itself: with it the beat level
         beats the eighth-note level in 3/4.
+    metre_fit : float
+        Exponent of :func:`~rdkit_dance.audio.tempo.metre_fit`, the factor that lowers a
+        tempo whose whole numbers of beats (1, 2, 3, 4, 6) miss the window's strongest
+        periodicity (a level cutting across the bar). With 2 duple tracks accented
+        3 + 3 + 2 (tresillo) at 90-110 BPM went from 4/3 of their tempo to their tempo,
+        and every procedural, triple-metre, swinging and shuffle track kept its tempo;
+        1.5-4 measured the same, 1 fixed fewer tresillo tracks. 0 turns it off (the
+        tracker before it; ``docs/music.md``, "Metre").
     accent_power : float
         The envelope is raised to this power before the autocorrelation, so loud onsets
         (the beats) count more than the steady texture between them (1.5: the eighth notes
@@ -103,6 +111,7 @@ class BeatConfig:
     tempo_drift: float = 0.085
     tempo_jump: float = 1e-4
     comb: float = 0.5
+    metre_fit: float = 2.0
     accent_power: float = 1.5
     tightness: float = 100.0
     floor_db: float = 80.0
@@ -127,6 +136,10 @@ class BeatConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise AudioError(f"BeatConfig.{name} must be a positive number, got {v!r}")
+        if not (isinstance(self.metre_fit, (int, float)) and np.isfinite(self.metre_fit)
+                and self.metre_fit >= 0):
+            raise AudioError(f"BeatConfig.metre_fit must be a number >= 0, got "
+                             f"{self.metre_fit!r}")
         if not 0.0 < self.tempo_jump < 1.0:
             raise AudioError(f"BeatConfig.tempo_jump must be in (0, 1), got "
                              f"{self.tempo_jump!r}")

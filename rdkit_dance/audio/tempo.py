@@ -17,6 +17,10 @@ window and followed over time:
    a waltz at its quarter-note beat: from the eighth-note level, 2 and 3 times the period
    land on a beat and between beats, while from the beat level, 3 times is the bar (the
    strongest accent).
+   **Metre fit** (:func:`metre_fit`): each score is also scaled by how well whole numbers
+   of beats (1, 2, 3, 4, 6) explain the window's strongest repetition (the bar, half a bar,
+   two beats), so a level that cuts across the bar, such as 3 sixteenths in a duple bar
+   accented 3 + 3 + 2, loses to the quarter note.
 3. **Tempo path** (:func:`tempo_curve`): a Viterbi path over the windows on a 1 % log-tempo
    grid, whose log2 tempo moves like a random walk (``tempo_drift`` octaves per
    square-root second) with rare jumps (``tempo_jump``, a new section).
@@ -37,8 +41,8 @@ import numpy as np
 
 from .onset import DEFAULT_CONFIG, BeatConfig
 
-__all__ = ["TempoCurve", "tempo_grid", "local_autocorrelation", "tempo_scores", "tempo_curve",
-           "beat_clarity", "pulse_clarity", "SEARCH_RANGE"]
+__all__ = ["TempoCurve", "tempo_grid", "local_autocorrelation", "tempo_scores", "metre_fit",
+           "tempo_curve", "beat_clarity", "pulse_clarity", "SEARCH_RANGE"]
 
 #: Tempos searched when ``BeatConfig.tempo_range`` is None, BPM: from a slow ballad's beat to
 #: fast drum and bass; a clapping listener stays inside it.
@@ -53,6 +57,15 @@ _CHUNK = 4
 # Surrogates look at no more than this much envelope (seconds): their level is steady, and
 # an hour of envelope would cost 8 more tempo paths.
 _SURROGATE_SECONDS = 300.0
+# Whole numbers of beats that a window's strongest repetition may span (metre_fit): the beat,
+# a 2/4 or 6/8 bar, a 3/4 bar, a 4/4 bar, two 3/4 bars. Not 8: 8 beats of 3 sixteenths make
+# 1.5 bars of 4/4 and would let the tresillo level through.
+_BEATS_PER_REPEAT = (1, 2, 3, 4, 6)
+# The strongest repetition is looked for at lags from this many seconds (to half a window):
+# two beats, a bar, or the beat of slow music. From 0.25 s it was often a fast tremolo or
+# pulse, whose autocorrelation decays with lag in real recordings, so every slower level
+# lost against it: the Brahms recording's path went to 240 BPM for its last 6 s.
+_REPEAT_MIN_SECONDS = 0.5
 
 
 @dataclass(frozen=True)
@@ -175,7 +188,7 @@ def tempo_scores(acf: np.ndarray, bpm: np.ndarray, sr: int,
     sr : int
         Sample rate of the envelope, Hz.
     config : BeatConfig
-        ``comb``, ``start_bpm``, ``std_bpm``.
+        ``comb``, ``metre_fit``, ``start_bpm``, ``std_bpm``.
 
     Returns
     -------
@@ -183,7 +196,7 @@ def tempo_scores(acf: np.ndarray, bpm: np.ndarray, sr: int,
         Non-negative scores ``(A(p) + comb * max(A(2p), A(3p))) / (1 + comb)``, where
         ``A`` is the autocorrelation's peak near a lag and ``p`` the beat period (a duple
         or a triple grouping of beats, whichever the music has; lags past half a window
-        count 0), clipped at 0, times the prior
+        count 0), clipped at 0, times :func:`metre_fit` and the prior
         ``exp(-0.5 (log2(bpm / start_bpm) / std_bpm)^2)``.
     """
     bpm = np.asarray(bpm, np.float64)
@@ -191,7 +204,53 @@ def tempo_scores(acf: np.ndarray, bpm: np.ndarray, sr: int,
     group = np.maximum(_peak_at(acf, 2.0 * period), _peak_at(acf, 3.0 * period))
     s = (_peak_at(acf, period) + config.comb * group) / (1.0 + config.comb)
     prior = np.exp(-0.5 * (np.log2(bpm / config.start_bpm) / config.std_bpm) ** 2)
-    return np.clip(s, 0.0, None) * prior
+    return np.clip(s, 0.0, None) * metre_fit(acf, period, sr, config) * prior
+
+
+def metre_fit(acf: np.ndarray, period: np.ndarray, sr: int,
+              config: BeatConfig = DEFAULT_CONFIG) -> np.ndarray:
+    """How well whole numbers of beats explain each window's strongest periodicity.
+
+    A beat level must divide the bar: the strongest repetition in a window (the bar, half a
+    bar, two bars or the beat itself) is 1, 2, 3, 4 or 6 beats long. A level that cuts
+    across it scores low: in a duple bar of 16 sixteenths whose kick, bass and chords play
+    3 + 3 + 2 (a tresillo, common in country, pop and Latin music), 3 sixteenths repeat
+    more than the quarter note itself (its neighbouring beats sound different), but no whole
+    number of 3-sixteenth beats makes the 8-sixteenth half bar. Without this factor that
+    music was tracked at 4/3 of its tempo at 70-130 BPM, as ``librosa.beat.beat_track``
+    tracks it (``docs/music.md``, "Metre").
+
+    Parameters
+    ----------
+    acf : np.ndarray [shape=(n_windows, n_lags)]
+        From :func:`local_autocorrelation`.
+    period : np.ndarray [shape=(B,)]
+        Candidate beat periods, envelope frames.
+    sr : int
+        Sample rate of the envelope, Hz.
+    config : BeatConfig
+        ``metre_fit`` (the exponent; 0 turns the factor off).
+
+    Returns
+    -------
+    np.ndarray [shape=(n_windows, B), float64]
+        ``(max over m in {1, 2, 3, 4, 6} of A(m p) / max of A over lags 0.5 s to half a
+        window) ** config.metre_fit``, in [0, 1]; 1 where the window has no periodicity.
+        ``A`` is the autocorrelation with each lag's value raised to the largest of its
+        neighbours (peaks of sharp onsets are one frame wide, and the candidate lags fall
+        between frames).
+    """
+    from scipy.ndimage import maximum_filter1d
+    if config.metre_fit == 0:
+        return np.ones((acf.shape[0], len(period)))
+    wide = maximum_filter1d(acf, size=3, axis=1)
+    lo = int(round(_fps(sr, config) * _REPEAT_MIN_SECONDS))
+    strongest = np.max(wide[:, lo:max(lo + 1, acf.shape[1] - 2)], axis=1)
+    explained = np.max([_peak_at(wide, m * period) for m in _BEATS_PER_REPEAT], axis=0)
+    ok = strongest > 1e-9
+    fit = np.ones_like(explained)
+    fit[ok] = np.clip(explained[ok] / strongest[ok, None], 0.0, 1.0)
+    return fit ** config.metre_fit
 
 
 def _viterbi(scores: np.ndarray, bpm: np.ndarray, config: BeatConfig) -> np.ndarray:

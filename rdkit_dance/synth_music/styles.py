@@ -187,6 +187,40 @@ CHECK_STYLES: dict[str, MusicStyle] = {
         kick_pitch=(110.0, 50.0),
         levels=levels(kick=0.6, bass=0.5, chords=0.2, hat=0.1, snare=0.3),
         description="slow waltz: 3/4, bass on 1, chords on 2 and 3, brushes on every 8th"),
+    # A duple shuffle: 4/4 in triplet 8ths (subdivision 3), kick on 1 and 3, snare backbeat
+    # on 2 and 4, hats on the beat and the last triplet, a shuffled bass. Its pulse is the
+    # triplet, so 3 or 4 triplets (the beat, or 3/4 of it grouped three to a bar) are the
+    # levels a metrical comb can confuse; a listener claps the quarter notes.
+    "shuffle": MusicStyle(
+        name="shuffle", meter=4, tempo_range=(70.0, 160.0), swing=0.0, subdivision=3,
+        kick="X.....X.....",
+        snare="...X.....X..",
+        hat="X.xX.xX.xX.x",
+        open_hat="............",
+        bass=((0, 0, 2), (2, 0, 1), (3, 7, 2), (5, 7, 1), (6, 12, 2), (8, 12, 1), (9, 7, 2),
+              (11, 7, 1)),
+        chords=((3, 1), (9, 1)),
+        progressions=((0, 5, 0, 7), (0, 0, 5, 7)),
+        quality="major", bass_wave="saw", bass_cutoff=900.0, chord_cutoff=2500.0,
+        levels=levels(hat=0.3),
+        description="shuffle: 4/4 in triplets, kick on 1 and 3, backbeat, shuffled hats"),
+    # A duple bar with a 3 + 3 + 2 accent (tresillo: country, pop, Latin): kick, bass and
+    # chords on sixteenths 0, 3, 6 of every half bar, snare backbeat on 2 and 4, 16th hats.
+    # Sixteenths 3 apart repeat more than neighbouring beats do, so 4/3 of the tempo is the
+    # trap (librosa.beat.beat_track's reading of the shared country song); a listener claps
+    # the quarter notes.
+    "tresillo": MusicStyle(
+        name="tresillo", meter=4, tempo_range=(90.0, 130.0), swing=0.0,
+        kick="X..x..x.X..x..x.",
+        snare="....x.......x...",
+        hat="xxxxxxxxxxxxxxxx",
+        open_hat="................",
+        bass=((0, 0, 2), (3, 7, 2), (6, 12, 2), (8, 0, 2), (11, 7, 2), (14, 12, 2)),
+        chords=((0, 1), (3, 1), (6, 1), (8, 1), (11, 1), (14, 1)),
+        progressions=((0, 5, 0, 7), (0, 0, 5, 7)),
+        quality="major", bass_wave="saw", bass_cutoff=900.0, chord_cutoff=2500.0,
+        levels=levels(hat=0.3, kick=0.7),
+        description="tresillo: 4/4, kick, bass and chords 3 + 3 + 2, backbeat, 16th hats"),
 }
 
 
