@@ -193,21 +193,26 @@ def test_cli_train_tokenizer(corpus_dir, tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_train_commands_build_and_parse_without_torch():
+def test_train_commands_build_and_parse_without_torch(tmp_path):
     # Building `rdkit-dance train ...` and parsing every sub-command's arguments loads no
-    # torch: the trainer is imported only when the command runs.
+    # torch: the trainer is imported only when the command runs. (The parser checks that
+    # the --data and --tokenizer folders exist: d and t are made here.)
+    (tmp_path / "d").mkdir()
+    (tmp_path / "t").mkdir()
     code = ("import sys; from rdkit_dance.cli import build_parser; p = build_parser(); "
             "[p.parse_args(a.split()) for a in ('train tokenizer --data d --out o --levels 1', "
             "'train style --data d --out o', 'train interpolator --data d --tokenizer t --out o', "
             "'train all --data d --out o --preset paper')]; "
             "sys.exit(1 if 'torch' in sys.modules else 0)")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def test_cli_bad_preset_is_a_usage_error(capsys):
+def test_cli_bad_preset_is_a_usage_error(capsys, corpus_dir, tmp_path):
     with pytest.raises(SystemExit) as exc:
-        cli.main(["train", "tokenizer", "--data", "d", "--out", "o", "--preset", "huge"])
+        cli.main(["train", "tokenizer", "--data", str(corpus_dir), "--out", str(tmp_path / "o"),
+                  "--preset", "huge"])
     assert exc.value.code == 2 and "invalid choice: 'huge'" in capsys.readouterr().err
 
 
