@@ -17,6 +17,7 @@ dependencies:
   - matplotlib>=3.7
   - pyvista>=0.43
   - ipywidgets>=8.0
+  - anywidget>=0.9
   - imageio>=2.31
   - imageio-ffmpeg>=0.4.9
   - tqdm>=4.65
@@ -25,7 +26,6 @@ dependencies:
   - jupyterlab>=4.0
   - ipykernel>=6.25
   - nbformat>=5.9
-  - anywidget>=0.9
   - selenium>=4.10
   - pip
   - pip:

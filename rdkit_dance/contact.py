@@ -427,7 +427,11 @@ def clean_feet(joints: Any, fps: float = FPS, blend: int = FOOT_BLEND,
     -------
     np.ndarray [shape=(T, 24, 3)], float32, same bone lengths.
     """
-    return lock_feet(ground_feet(joints), fps=fps, blend=blend, **contact_options)
+    out = lock_feet(ground_feet(joints), fps=fps, blend=blend, **contact_options)
+    # Lifting each frame by its lowest point can leave a joint a few 1e-17 m under the floor
+    # (float rounding): nothing is below y = 0, exactly.
+    out[..., 1] = np.maximum(out[..., 1], 0.0)
+    return out
 
 
 def ground_stats(joints: Any, fps: float = FPS, height: float = FOOT_HEIGHT) -> dict[str, float]:
