@@ -182,3 +182,22 @@ def test_code_rates_defined_once(name):
             if any(isinstance(t, ast.Name) and t.id == name for t in targets):
                 defs.append(mod)
     assert defs == ["rdkit_dance.skeleton"]
+
+
+def test_overview_lists_every_module():
+    # docs/overview.md is the package map a newcomer reads: every module is on it.
+    text = (ROOT / "docs" / "overview.md").read_text()
+    missing = []
+    for mod, path in _modules().items():
+        parts = mod.split(".")[1:]
+        if not parts or path.name == "__main__.py":
+            continue
+        if path.name == "__init__.py":
+            wanted = [parts[-1] + "/"]                      # a subpackage: ``audio/``
+        elif len(parts) == 1:
+            wanted = [parts[0] + ".py"]                     # a top-level module
+        else:
+            wanted = [parts[0] + "/", parts[-1] + ".py"]    # a room of a subpackage
+        if not all(w in text for w in wanted):
+            missing.append(mod)
+    assert missing == []
