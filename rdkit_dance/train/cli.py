@@ -74,6 +74,9 @@ def _add_tokenizer(train_sub: Any) -> None:
                    help="1 = single-level VQ-VAE ablation")
     p.add_argument("--no-vel-acc", action="store_true",
                    help="ablation: drop the velocity/acceleration loss terms (alpha = beta = 0)")
+    p.add_argument("--augment", action="store_true",
+                   help="turn and mirror the tokenizer's training windows at random: for a "
+                        "small corpus of real motion capture (docs/real-data.md)")
     p.add_argument("--no-resume", action="store_true",
                    help="start over even if a checkpoint exists")
     p.add_argument("--checkpoint-every", type=positive_int, default=200,
@@ -89,6 +92,8 @@ def _run_tokenizer(args: argparse.Namespace) -> int:
         overrides["levels"] = args.levels
     if args.no_vel_acc:
         overrides.update(alpha=0.0, beta=0.0)
+    if args.augment:
+        overrides["augment"] = True
     from ..datasets import prepare_corpus
     from ..vqvae import TokenizerConfig
     data = prepare_corpus(args.data, need_beats=False,
@@ -207,6 +212,9 @@ def _add_all(train_sub: Any) -> None:
     p.add_argument("--tokenizer-steps", type=positive_int, default=None)
     p.add_argument("--interpolator-steps", type=positive_int, default=None)
     p.add_argument("--no-resume", action="store_true")
+    p.add_argument("--augment", action="store_true",
+                   help="turn and mirror the tokenizer's training windows at random: for a "
+                        "small corpus of real motion capture (docs/real-data.md)")
     add_beat_options(p)
     p.set_defaults(func=_run_all)
 
@@ -216,7 +224,8 @@ def _run_all(args: argparse.Namespace) -> int:
     path = train_all(args.data, args.out, preset=args.preset, seed=args.seed,
                      tokenizer_steps=args.tokenizer_steps,
                      interpolator_steps=args.interpolator_steps, resume=not args.no_resume,
-                     beat_options=beat_options_from_args(args), log=print)
+                     beat_options=beat_options_from_args(args), log=print,
+                     tokenizer_options={"augment": True} if args.augment else None)
     m = json.loads((Path(path) / "manifest.json").read_text())
     print(f"bundle written to {path}; training seconds: {m['training_seconds']}")
     for line in bundle_figures(m):
