@@ -61,13 +61,21 @@ def _cmd_demo(args: Any) -> int:
     out = Path(args.out)
     npz, bvh, video = prepare_outputs(out / "demo_dance.npz", out / "demo_dance.bvh",
                                       out / "demo_dance.mp4")
-    clip = sample_clip()
-    music = clip.music
-    dance = generate(music, genre=clip.genre, seed=args.seed, bundle=args.models,
+    if args.music_real:
+        from .datasets import REAL_MUSIC_CREDIT, sample_real_music_path
+        # House: of the bundle's genres, the one whose training tempi (119-129 BPM) are
+        # nearest this recording's 130 BPM.
+        music, genre = sample_real_music_path(), "house"
+    else:
+        clip = sample_clip()
+        music, genre = clip.music, clip.genre
+    dance = generate(music, genre=genre, seed=args.seed, bundle=args.models,
                      clean_feet=not args.no_foot_lock)
     files = export(dance, npz=npz, bvh=bvh, video=video, music=music, progress=not args.quiet)
     print(f"rdkit-dance demo: a {dance.duration:.1f} s {dance.genre} dance for {music.name} "
           f"({len(dance.key_frames)} beats) in {time.perf_counter() - t0:.1f} s")
+    if args.music_real:
+        print(f"  music: {REAL_MUSIC_CREDIT}")
     for kind, p in files.items():
         print(f"  {kind:5s} {p}")
     return 0
@@ -118,6 +126,9 @@ def register_cli(sub: Any) -> None:
     p.add_argument("--out", type=output_dir, default="rdkit_dance_demo",
                    help="output folder (default %(default)s)")
     p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--music-real", action="store_true",
+                   help="dance to the bundled real recording (30 s of Kevin MacLeod's "
+                        "\"Vibe Ace\", CC BY 3.0) instead of a procedural track")
     _models_arg(p)
     _foot_lock_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")

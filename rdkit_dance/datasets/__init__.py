@@ -26,14 +26,16 @@ from .bvh import build_bvh_corpus, match_key
 from .bvh import register_cli as _register_bvh
 from .beats import BEATS_FILE, BeatsCache, corpus_beats, motion_key_beats, prepare_corpus
 from .check import check_corpus, manifest_beats, require_clean
-from .core import (MANIFEST, Clip, Corpus, load_corpus, manifest_problems, problems_message,
-                   sample_corpus_path, samples_dir, write_corpus)
+from .core import (MANIFEST, REAL_MUSIC, REAL_MUSIC_CREDIT, Clip, Corpus, load_corpus,
+                   manifest_problems, problems_message, sample_corpus_path,
+                   sample_real_music_path, samples_dir, write_corpus)
 
 __all__ = ["Clip", "Corpus", "load_corpus", "write_corpus", "CorpusError", "build_aist_corpus",
            "build_bvh_corpus", "match_key", "check_corpus", "require_clean", "manifest_beats",
            "prepare_corpus", "corpus_beats", "motion_key_beats", "BeatsCache", "BEATS_FILE",
            "sample_corpus_path", "samples_dir", "MANIFEST", "manifest_problems",
-           "problems_message", "register_cli"]
+           "problems_message", "register_cli", "sample_real_music_path", "REAL_MUSIC",
+           "REAL_MUSIC_CREDIT"]
 
 
 def register_cli(subparsers: Any) -> None:

@@ -26,7 +26,8 @@ from ..fileio import atomic_write, read_json
 from ..motion import Dance
 
 __all__ = ["Clip", "Corpus", "load_corpus", "write_corpus", "CorpusError", "MANIFEST",
-           "sample_corpus_path", "samples_dir", "manifest_problems", "problems_message"]
+           "sample_corpus_path", "samples_dir", "manifest_problems", "problems_message",
+           "sample_real_music_path", "REAL_MUSIC", "REAL_MUSIC_CREDIT"]
 
 MANIFEST = "corpus.json"
 
@@ -54,6 +55,30 @@ def sample_corpus_path() -> Path:
         raise CorpusError(f"{path}: the sample corpus is not here (install the toolkit from "
                           "its source tree with `pip install -e .`, or make one with "
                           "`rdkit-dance synth --out DIR`)")
+    return path
+
+
+#: The one real recording shipped in ``data/samples/music`` (CC BY 3.0): its file and credit.
+REAL_MUSIC = "Kevin_MacLeod_-_Vibe_Ace_excerpt.ogg"
+REAL_MUSIC_CREDIT = ("\"Vibe Ace\" by Kevin MacLeod (first 30 s, mono), licensed under "
+                     "Creative Commons Attribution 3.0 (creativecommons.org/licenses/by/3.0/); "
+                     "from the Free Music Archive, "
+                     "freemusicarchive.org/music/Kevin_MacLeod/Jazz_Sampler/Vibe_Ace")
+
+
+def sample_real_music_path() -> Path:
+    """The real recording shipped with the samples (:data:`REAL_MUSIC`, 30 s of jazz at
+    130 BPM; credit in :data:`REAL_MUSIC_CREDIT` and ``data/samples/README.md``).
+
+    Raises
+    ------
+    CorpusError
+        If the package was installed without its sample data.
+    """
+    path = samples_dir() / "music" / REAL_MUSIC
+    if not path.is_file():
+        raise CorpusError(f"{path}: the sample recording is not here (install the toolkit from "
+                          "its source tree with `pip install -e .`)")
     return path
 
 
