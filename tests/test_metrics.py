@@ -793,7 +793,7 @@ def test_cli_music_beats_from_audio(tmp_path, monkeypatch, capsys):
         (music / name).write_bytes(b"")
     seen = []
 
-    def load_music(path):
+    def load_music(path, **beat_options):   # the beat options the command passes
         seen.append(Path(path).name)
         return types.SimpleNamespace(beat_times=np.arange(0.25, 2.5, 0.5))
 
