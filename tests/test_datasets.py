@@ -388,6 +388,8 @@ def test_bvh_corpus_bad_input(tmp_path, capsys):
         build_bvh_corpus(tmp_path / "bvh", tmp_path / "c", test_fraction=1.0)
     with pytest.raises(CorpusError, match="no such music folder or file"):
         build_bvh_corpus(tmp_path / "bvh", tmp_path / "c", music_dir=tmp_path / "nomusic")
-    assert main(["bvh-corpus", str(tmp_path / "bvh"), "--out", str(tmp_path / "c"),
-                 "--scale", "huge"]) == 2
+    with pytest.raises(SystemExit) as exit_info:     # refused while parsing, before any work
+        main(["bvh-corpus", str(tmp_path / "bvh"), "--out", str(tmp_path / "c"),
+              "--scale", "huge"])
+    assert exit_info.value.code == 2
     assert "--scale 'huge'" in capsys.readouterr().err
