@@ -4,7 +4,7 @@ report what docs/real-data.md tabulates.
     OMP_NUM_THREADS=1 python benchmarks/bench_real.py [--salsa DIR] [--music DIR]
         [--procedural DIR] [--only salsa|procedural] [--beats music|motion]
         [--preset tiny] [--set FIELD=VALUE ...] [--tokenizer-steps N] [--interpolator-steps N]
-        [--out DIR] [--json FILE]
+        [--models BUNDLE] [--out DIR] [--json FILE]
 
 * **Salsa** (real mocap): the three CMU salsa takes (``--salsa``, default
   ../shared/data/real/cmu_salsa_bvh, 120 fps, 39 s in all) through ``rdkit-dance
@@ -97,16 +97,24 @@ def run(name: str, data: Path, out: Path, args: argparse.Namespace, fallback_mus
         shutil.rmtree(bundle_dir)
     load0 = os.getloadavg()
     t0 = time.perf_counter()
-    train_all(data, bundle_dir, preset=args.preset, tokenizer_steps=args.tokenizer_steps,
-              interpolator_steps=args.interpolator_steps, progress=False,
-              tokenizer_options=overrides)
+    if args.models is not None and name == "procedural":
+        bundle_dir = args.models        # evaluate a trained bundle (its own training figures)
+    else:
+        train_all(data, bundle_dir, preset=args.preset, tokenizer_steps=args.tokenizer_steps,
+                  interpolator_steps=args.interpolator_steps, progress=False,
+                  tokenizer_options=overrides)
     seconds = time.perf_counter() - t0
     load1 = os.getloadavg()
     manifest = json.loads((bundle_dir / "manifest.json").read_text())
     print(f"\n== {name}: {data}")
-    print(f"train all: {seconds:.0f} s wall (load average {load0[0]:.1f} before, "
-          f"{load1[0]:.1f} after, on {os.cpu_count()} cores); stages "
-          f"{manifest['training_seconds']}")
+    if bundle_dir == args.models:
+        seconds = sum(manifest["training_seconds"].values())
+        print(f"bundle {bundle_dir} (not retrained): its manifest says "
+              f"{manifest['training_seconds']}")
+    else:
+        print(f"train all: {seconds:.0f} s wall (load average {load0[0]:.1f} before, "
+              f"{load1[0]:.1f} after, on {os.cpu_count()} cores); stages "
+              f"{manifest['training_seconds']}")
     for line in bundle_figures(manifest):
         print("  " + line)
 
@@ -153,6 +161,10 @@ def main() -> None:
     p.add_argument("--salsa", type=Path, default=SHARED / "cmu_salsa_bvh")
     p.add_argument("--music", type=Path, default=SHARED / "music")
     p.add_argument("--procedural", type=Path, default=None)
+    p.add_argument("--models", type=Path, default=None,
+                   help="for the procedural corpus, evaluate this bundle instead of training "
+                        "one (e.g. data/samples/bundle with its training corpus, the default "
+                        "--procedural)")
     p.add_argument("--only", choices=("salsa", "procedural"), default=None)
     p.add_argument("--beats", choices=("music", "motion"), default="music")
     p.add_argument("--preset", default="tiny")
