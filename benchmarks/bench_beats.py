@@ -20,6 +20,10 @@ Sections (all by default; pick some with ``--sections``):
   librosa's, no seconds skipped), the range of our tempo path, beat clarity, and how many
   were refused (target 0). ``--clicks DIR`` writes each with clicks on our beats and on
   librosa's, to check by ear.
+- ``evidence`` (only when asked for): on the real recordings, how strong the onsets at our
+  beats, librosa's and their double and half are, how many of the loudest percussive onsets
+  each catches, and for steady recordings how the onsets group their pulses (the envelope
+  folded on 1-16 pulses): the evidence for which beat is right, in ``docs/music.md``.
 - ``refuse``: white, pink and brown noise, randomly timed clicks and silence: which are
   refused, with their beat clarity (1 = no more regular than shuffled).
 
@@ -33,6 +37,7 @@ Usage::
     python benchmarks/bench_beats.py --sections real --clicks /tmp/clicks
     python benchmarks/bench_beats.py --sections grid --hop 512 --n-fft 2048
     python benchmarks/bench_beats.py --metre-fit 0        # without the metre factor
+    python benchmarks/bench_beats.py --sections evidence  # which beat the onsets support
     python benchmarks/bench_beats.py --long 60            # hour-long file: time and memory
 """
 from __future__ import annotations
@@ -237,6 +242,80 @@ def run_real(cfg: BeatConfig, clicks: str | None) -> dict:
     return dict(refused=refused, recordings=rows)
 
 
+def _strength_at(env: np.ndarray, times: np.ndarray, beats: np.ndarray) -> float:
+    """Mean of the largest onset strength within 35 ms of each beat, over the track's mean."""
+    e = env / max(float(np.mean(env)), 1e-9)
+    near = [e[(times >= b - 0.035) & (times <= b + 0.035)] for b in beats]
+    return float(np.mean([x.max() for x in near if len(x)]))
+
+
+def _loud_hits(env: np.ndarray, times: np.ndarray, beats: np.ndarray) -> float:
+    """Share of the loudest 5 % of onset peaks within 70 ms of a beat, over chance (the
+    share of the time that lies within 70 ms of a beat)."""
+    from scipy.signal import find_peaks
+    pk, _ = find_peaks(env, distance=4)
+    pk = pk[env[pk] >= np.percentile(env[pk], 95)]
+    b = np.sort(beats)
+    i = np.clip(np.searchsorted(b, times[pk]), 1, len(b) - 1)
+    d = np.minimum(np.abs(times[pk] - b[i - 1]), np.abs(times[pk] - b[i]))
+    chance = min(1.0, 2 * 0.07 * len(b) / max(b[-1] - b[0], 1e-9))
+    return float(np.mean(d <= 0.07) / chance)
+
+
+def _fold_variance(env: np.ndarray, times: np.ndarray, pulse: float, k: int) -> float:
+    """Variance of the onset envelope (over its mean) folded on a cycle of k pulses, 8 bins
+    per pulse: how much of it repeats every k pulses."""
+    x = env / max(float(np.mean(env)), 1e-9)
+    nb = 8 * k
+    ph = ((times / (pulse * k)) % 1.0 * nb).astype(np.int64) % nb
+    return float(np.var(np.bincount(ph, x, nb) / np.maximum(np.bincount(ph, None, nb), 1)))
+
+
+def run_evidence(cfg: BeatConfig) -> dict:
+    """Which beat is right on the real recordings, from the onsets alone: for our beats,
+    librosa's and other metrical levels, the onset strength at the beats and how many of
+    the loudest percussive onsets they catch; for steady recordings, how the onsets group
+    their pulses (the fold of the envelope on k pulses, k = 1 ... 16)."""
+    import librosa
+    files = sorted(REAL_MUSIC.glob("*.ogg"))
+    out = {}
+    for f in files:
+        y, sr = load_audio(f, sr=SR)
+        env, times = onset_envelope(y, sr, cfg)
+        penv, ptimes = onset_envelope(librosa.effects.percussive(y), sr, cfg)
+        tempo, ours = _track(y, sr, cfg, f.name)
+        lt, lb = librosa.beat.beat_track(y=y, sr=sr, units="time")
+        seqs = {f"ours ({tempo:.1f})": ours,
+                f"librosa ({float(np.atleast_1d(lt)[0]):.1f})": lb,
+                "ours x2 (midpoints added)": np.sort(np.r_[ours, 0.5 * (ours[1:] + ours[:-1])]),
+                "ours /2 (every other)": ours[::2]}
+        print(f"{f.name[:60]}")
+        rows = {}
+        for name, b in seqs.items():
+            if len(b) < 4:
+                continue
+            rows[name] = dict(beats=len(b), strength=_strength_at(env, times, b),
+                              loud_hits=_loud_hits(penv, ptimes, b))
+            print(f"  {name:28s} {len(b):4d} beats  onset strength at beats "
+                  f"{rows[name]['strength']:5.2f} x mean   loudest percussive onsets caught "
+                  f"{rows[name]['loud_hits']:4.2f} x chance")
+        curve = tempo_curve(env, sr, cfg)
+        lo, hi = np.percentile(curve.bpm, [10, 90])
+        fold = {}
+        if hi / lo < 1.05 and len(ours) > 16:
+            # A steady track: refine the pulse (a quarter of our beat) so the fold on 24
+            # pulses is sharpest, then fold on k pulses.
+            base = float(np.median(np.diff(ours))) / 4
+            pulse = max(base * np.linspace(0.97, 1.03, 241),
+                        key=lambda p: _fold_variance(env, times, p, 24))
+            fold = {k: 1000 * _fold_variance(env, times, pulse, k)
+                    for k in (1, 2, 3, 4, 6, 8, 12, 16)}
+            print(f"  pulse {pulse:.4f} s; fold variance x 1000 on k pulses: "
+                  + ", ".join(f"{k}: {v:.0f}" for k, v in fold.items()))
+        out[f.name] = dict(sequences=rows, fold=fold, path_p10=float(lo), path_p90=float(hi))
+    return out
+
+
 def run_refuse(cfg: BeatConfig) -> dict:
     """Audio without a pulse: refused (with its clarity), and silence."""
     from scipy.signal import lfilter
@@ -374,7 +453,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--folder", default=None, help="where --long writes its file")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--sections", nargs="*", default=["grid", "corpus", "hard", "real", "refuse"],
-                    choices=["grid", "corpus", "hard", "real", "refuse"])
+                    choices=["grid", "corpus", "hard", "real", "refuse", "evidence"])
     ap.add_argument("--corpus", default=None, metavar="DIR",
                     help="score this corpus folder instead of a fresh default one")
     ap.add_argument("--clicks", default=None, metavar="DIR",
@@ -413,6 +492,9 @@ def main(argv: list[str] | None = None) -> int:
         if "real" in args.sections:
             print("\n== real: shared recordings against librosa.beat.beat_track")
             res["real"] = run_real(cfg, args.clicks)
+        if "evidence" in args.sections:
+            print("\n== evidence: which beat of the real recordings the onsets support")
+            res["evidence"] = run_evidence(cfg)
         if "refuse" in args.sections:
             print("\n== refuse: audio without a pulse")
             res["refuse"] = run_refuse(cfg)

@@ -170,8 +170,12 @@ def _at_lags(acf: np.ndarray, lags: np.ndarray) -> np.ndarray:
 def _peak_at(acf: np.ndarray, lags: np.ndarray, tolerance: float = 0.02) -> np.ndarray:
     """Largest ``acf`` within +-``tolerance`` of each lag (5 points): autocorrelation peaks
     are a frame or two wide, and a 1 % tempo grid must not fall between them."""
-    return np.max([_at_lags(acf, lags * (1.0 + tolerance * f)) for f in (-1, -0.5, 0, 0.5, 1)],
-                  axis=0)
+    # A running maximum: stacking the five first would hold five (windows, tempos) arrays,
+    # about 50 MB more for an hour of music.
+    out = _at_lags(acf, lags * (1.0 - tolerance))
+    for f in (-0.5, 0.0, 0.5, 1.0):
+        np.maximum(out, _at_lags(acf, lags * (1.0 + tolerance * f)), out=out)
+    return out
 
 
 def tempo_scores(acf: np.ndarray, bpm: np.ndarray, sr: int,
@@ -246,10 +250,13 @@ def metre_fit(acf: np.ndarray, period: np.ndarray, sr: int,
     wide = maximum_filter1d(acf, size=3, axis=1)
     lo = int(round(_fps(sr, config) * _REPEAT_MIN_SECONDS))
     strongest = np.max(wide[:, lo:max(lo + 1, acf.shape[1] - 2)], axis=1)
-    explained = np.max([_peak_at(wide, m * period) for m in _BEATS_PER_REPEAT], axis=0)
+    fit = _peak_at(wide, period * _BEATS_PER_REPEAT[0])
+    for m in _BEATS_PER_REPEAT[1:]:
+        np.maximum(fit, _peak_at(wide, m * period), out=fit)
     ok = strongest > 1e-9
-    fit = np.ones_like(explained)
-    fit[ok] = np.clip(explained[ok] / strongest[ok, None], 0.0, 1.0)
+    fit[ok] /= strongest[ok, None]
+    fit[~ok] = 1.0
+    np.clip(fit, 0.0, 1.0, out=fit)
     return fit ** config.metre_fit
 
 
