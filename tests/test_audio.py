@@ -329,15 +329,15 @@ def test_real_recordings_get_beats():
 @pytest.mark.skipif(not REAL_MUSIC.is_dir(), reason="shared real recordings not here")
 def test_real_country_song_keeps_its_duple_beat():
     # Karissa Hobbs, "Let's Go Fishin'" (README: steady-beat folk/country song). Evidence
-    # (docs/music.md, "Which beat is right"): its onsets come on a rock-steady pulse of
-    # 0.1695 s (354 a minute, no swing: every pulse at the same place of the fold); folding
-    # the onset envelope on k pulses, the variance added at k = 2, 4, 8, 16 is 24, 27, 105,
-    # 51 (x 1e-3) against 8 at k = 3, so the music groups its pulses in 2s up to an
-    # 8-pulse (1.36 s) cycle accented 3 + 3 + 2. Our 88.5 BPM is 4 pulses (two beats to the
-    # cycle); librosa.beat.beat_track's 117.5 is 3 pulses, which no whole number of beats
-    # fits into the cycle. Our beats also sit on stronger onsets (mean onset strength at
-    # the beats 3.9 x the track's mean against 3.0; the loudest 5 % of percussive onsets
-    # within 70 ms of a beat 2.3 x chance against 1.8 x).
+    # (docs/music.md, "Which beat is right"; bench_beats.py --sections evidence): its
+    # onsets come on a steady pulse of 0.1695 s (354 a minute, not swung); the onset
+    # envelope folded on k pulses has variance (x 1e-3) 194, 227, 194, 237, 278, 239, 283
+    # for k = 1, 2, 3, 4, 8, 12, 16: grouping in 2s adds 33, then 10, then 41 (the 1.36 s
+    # cycle, accented 3 + 3 + 2), grouping in 3s adds nothing. Our 88.5 BPM is 4 pulses (two
+    # beats to the cycle); librosa.beat.beat_track's 117.5 is 3 pulses, the tresillo's
+    # spacing, which no whole number of beats fits into the cycle. Our beats also sit on
+    # stronger onsets (3.9 x the track's mean onset strength against 3.0) and catch more
+    # of the loudest 5 % of percussive onsets (2.3 x chance against 1.8).
     f = next(REAL_MUSIC.glob("Karissa_Hobbs*.ogg"))
     m = load_music(f, keep_audio=0)
     assert abs(m.tempo / 88.5 - 1) < 0.02, m.tempo

@@ -85,9 +85,10 @@ class BeatConfig:
     min_clarity : float
         Smallest :func:`~rdkit_dance.audio.tempo.beat_clarity` that counts as a beat (1 =
         no more regular than the same onsets shuffled); below it the audio has "no
-        detectable beat". Measured: white, pink and brown noise of 5-60 s 0.4-1.22, randomly
-        timed clicks up to 1.3; the shared real recordings 1.33 (a 5 s trumpet loop) to
-        3.5, procedural tracks 8-10 (``docs/music.md``; ``rdkit-dance ... --min-clarity``).
+        detectable beat". Measured: white, pink and brown noise of 3-60 s 0.25-1.16,
+        randomly timed clicks up to 1.43 (1 of 55 signals at or above 1.25); the shared real
+        recordings 1.35 (a 5 s trumpet loop) to 4.0, procedural tracks 8-10
+        (``docs/music.md``; ``rdkit-dance ... --min-clarity``).
     clarity_surrogates : int
         Shuffled envelopes :func:`~rdkit_dance.audio.tempo.beat_clarity` compares with.
     min_onset : float

@@ -27,8 +27,8 @@ window and followed over time:
 
 :func:`beat_clarity` says how much more regular the onsets are along that path than the
 same onsets shuffled in 46 ms pieces (which keeps the loudness of every moment and destroys
-any pulse): about 1 for noise (0.4-1.22 measured), 1.33-10 for music (``docs/music.md``). :func:`pulse_clarity` is the older single-period measure, kept for
-lessons.
+any pulse): about 1 for noise (0.25-1.16 measured), 1.35-10 for music (``docs/music.md``).
+:func:`pulse_clarity` is the older single-period measure, kept for lessons.
 
 Not here: the onset envelope (:mod:`rdkit_dance.audio.onset`) and placing the beats
 (:mod:`rdkit_dance.audio.beats`). scipy is imported inside the functions.
@@ -335,8 +335,8 @@ def beat_clarity(env: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG,
     Returns
     -------
     float
-        About 1 for noise (0.4-1.22 measured for white, pink and brown noise of 5-60 s);
-        1.33 and up for the real recordings, 8-10 for drum machines (``docs/music.md``).
+        About 1 for noise (0.25-1.16 measured for white, pink and brown noise of 3-60 s);
+        1.35 and up for the real recordings, 8-10 for drum machines (``docs/music.md``).
         0 for an envelope without any change.
     """
     fps = _fps(sr, config)
