@@ -342,8 +342,12 @@ def test_real_country_song_keeps_its_duple_beat():
     m = load_music(f, keep_audio=0)
     assert abs(m.tempo / 88.5 - 1) < 0.02, m.tempo
     pulse = 0.16948
-    phase = (np.diff(m.beat_times) / pulse)
-    assert np.median(phase) == pytest.approx(4.0, abs=0.05)     # 4 pulses per beat
+    pulses = np.diff(m.beat_times) / pulse
+    assert np.median(pulses) == pytest.approx(4.0, abs=0.05)    # 4 pulses per beat
+    # ... all through: without the metre fit the first 12 s went at 3 pulses (117 BPM), and
+    # 87 % of the intervals were 4 pulses within 20 %; with it 97 % (the rest: two pairs of
+    # short intervals at 53 and 123 s, and one at the start).
+    assert np.mean(np.abs(pulses - 4.0) < 0.8) >= 0.95
 
 
 # ----------------------------------------------------------------------------- Music
