@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Modules that add sub-commands, in the order they appear in ``--help``.
@@ -77,6 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     prog = getattr(args, "cli_prog", f"rdkit-dance {args.command}")
     try:
         rc = args.func(args)
+    except BrokenPipeError:
+        # The reader went away (``rdkit-dance beats x.wav | head``): not an error of ours.
+        # Point stdout at /dev/null so Python's exit flush does not complain, and say nothing.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt as exc:
         # A trainer's interrupt says where it saved and how to resume (train.loop.fit).
         detail = str(exc)

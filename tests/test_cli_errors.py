@@ -315,3 +315,18 @@ def test_every_command_has_a_case(capsys):
     assert {"demo", "generate", "train all", "graph walk", "tables"} <= commands
     covered = {_command(t.split()) for _, _, t, _ in CASES}
     assert commands <= covered, sorted(commands - covered)
+
+
+def test_a_closed_pipe_is_not_an_error():
+    # `rdkit-dance beats x.ogg | head -1`: the reader goes away; no message, no traceback.
+    import subprocess
+    import sys
+    music = next((Path(__file__).resolve().parents[1] / "data" / "samples" / "corpus"
+                  / "music").glob("*.ogg"))
+    p = subprocess.Popen([sys.executable, "-m", "rdkit_dance.cli", "beats", str(music)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()    # the reader is gone before the first line (tracking takes ~1 s)
+    err = p.stderr.read().decode()
+    p.wait(timeout=120)
+    assert "Broken pipe" not in err and "Traceback" not in err, err
+    assert p.returncode == 141
