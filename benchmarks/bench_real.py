@@ -97,7 +97,7 @@ def run(name: str, data: Path, out: Path, args: argparse.Namespace, fallback_mus
         shutil.rmtree(bundle_dir)
     load0 = os.getloadavg()
     t0 = time.perf_counter()
-    if args.models is not None and name == "procedural":
+    if args.models is not None:
         bundle_dir = args.models        # evaluate a trained bundle (its own training figures)
     else:
         train_all(data, bundle_dir, preset=args.preset, tokenizer_steps=args.tokenizer_steps,
@@ -120,7 +120,7 @@ def run(name: str, data: Path, out: Path, args: argparse.Namespace, fallback_mus
 
     corpus = prepare_corpus(data)
     bundle = load_bundle(bundle_dir)
-    gen_stats, gt_stats = [], []
+    gen_stats, gt_stats, heads = [], [], []
     for clip in corpus.test:
         gt = clip.load_dance()
         music = clip.music or fallback_music
@@ -130,14 +130,16 @@ def run(name: str, data: Path, out: Path, args: argparse.Namespace, fallback_mus
         beats = np.asarray(clip.extra.get("beat_frames") or
                            np.round(np.asarray(clip.extra["beat_times"]) * 60), dtype=int)
         gt_stats.append({**ground_stats(gt.joints), "lag": beat_lag(gt.joints, beats)})
-        head = np.median(d.joints[:, 15, 1] - d.joints[:, [7, 8, 10, 11], 1].min(1))
-        gt_head = np.median(gt.joints[:, 15, 1] - gt.joints[:, [7, 8, 10, 11], 1].min(1))
+        heads.append([np.median(x[:, 15, 1] - x[:, [7, 8, 10, 11], 1].min(1))
+                      for x in (d.joints, gt.joints)])
     mean = {k: {key: float(np.nanmean([r[key] for r in rows])) for key in rows[0]}
             for k, rows in (("generated", gen_stats), ("ground_truth", gt_stats))}
     print(f"  held-out dances ({len(gen_stats)}): " + "; ".join(
         f"{k} contact {m['contact_speed']:.2f} m/s, grounded {m['grounded']:.0%}, "
         f"PFC {m['pfc']:.2f}, lag {m['lag']:+.1f} frames" for k, m in mean.items()))
-    print(f"  head over the lowest foot: generated {head:.2f} m, ground truth {gt_head:.2f} m")
+    head, gt_head = np.median(heads, axis=0)
+    print(f"  head over the lowest foot (median): generated {head:.2f} m, ground truth "
+          f"{gt_head:.2f} m")
     floor = nearest_pose_cm(corpus)
     print(f"  nearest training pose to a held-out pose: {floor:.2f} cm on average")
     tok = manifest["metrics"]["tokenizer"]
@@ -162,9 +164,8 @@ def main() -> None:
     p.add_argument("--music", type=Path, default=SHARED / "music")
     p.add_argument("--procedural", type=Path, default=None)
     p.add_argument("--models", type=Path, default=None,
-                   help="for the procedural corpus, evaluate this bundle instead of training "
-                        "one (e.g. data/samples/bundle with its training corpus, the default "
-                        "--procedural)")
+                   help="evaluate this bundle instead of training one (with --only: e.g. "
+                        "data/samples/bundle on its training corpus, the default --procedural)")
     p.add_argument("--only", choices=("salsa", "procedural"), default=None)
     p.add_argument("--beats", choices=("music", "motion"), default="music")
     p.add_argument("--preset", default="tiny")
