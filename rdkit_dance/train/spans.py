@@ -93,8 +93,11 @@ def code_corpus(data_dir: str | Path, tokenizer: Any, style_encoder: Any = None
 
     Parameters
     ----------
-    data_dir : str or Path
-        Corpus folder (``corpus.json``); clips shorter than one top code (16 frames) are left out.
+    data_dir : str, Path or Corpus
+        Corpus folder (``corpus.json``) or a prepared corpus
+        (:func:`rdkit_dance.datasets.prepare_corpus`, which this runs on a folder: clips
+        without beat times get them there); clips shorter than one top code (16 frames) are
+        left out.
     tokenizer : rdkit_dance.vqvae.Tokenizer
         Encodes every clip (:meth:`~rdkit_dance.vqvae.Tokenizer.encode_many`).
     style_encoder : rdkit_dance.style.StyleEncoder, optional
@@ -110,8 +113,10 @@ def code_corpus(data_dir: str | Path, tokenizer: Any, style_encoder: Any = None
     InterpolatorError
         If no clip is long enough, or a clip has no beats to use.
     """
-    from ..datasets import load_corpus
-    corpus = load_corpus(data_dir)
+    from ..datasets import prepare_corpus
+    # Checked, and every clip with beats (tracked once and cached, or the motion's own); a
+    # corpus ``train all`` prepared already is used as it is.
+    corpus = prepare_corpus(data_dir)
     dances = [c.load_dance(fps=tokenizer.fps) for c in corpus]
     keep = [(c, d) for c, d in zip(corpus, dances) if d.n_frames >= TOP_RATE]
     if not keep:
