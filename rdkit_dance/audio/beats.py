@@ -1,25 +1,27 @@
 """Tempo and beats from the onset envelope, and how to score beats against true ones.
 
 - :func:`beat_track`: tempo and beat times of a mono signal; :func:`track_envelope` does the
-  work on an onset envelope (:mod:`rdkit_dance.audio.onset`): librosa's dynamic-programming
-  tracker following the local tempo path of :mod:`rdkit_dance.audio.tempo`, and the checks
-  that refuse silence and pulseless sound (their message names the options that change
-  that).
+  work on an onset envelope (:mod:`rdkit_dance.audio.onset`): the dynamic-programming
+  tracker of :mod:`rdkit_dance.audio.track` following the local tempo path of
+  :mod:`rdkit_dance.audio.tempo`, and the checks that refuse silence and pulseless sound
+  (their message names the options that change that).
 - :func:`beat_frames`: beat times as 60 fps motion frames.
 - :func:`beat_f_measure`, :class:`BeatScore`: mir_eval-style F-measure.
 
 Not here: reading audio (:mod:`rdkit_dance.audio.io`), the :class:`~rdkit_dance.audio.Music`
-object (:mod:`rdkit_dance.audio.music`). librosa and scipy are imported inside the
-functions.
+object (:mod:`rdkit_dance.audio.music`). Nothing here imports librosa (scipy.ndimage is
+imported inside the tempo functions).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from ..errors import AudioError
 from .onset import DEFAULT_CONFIG, BeatConfig, onset_envelope
+from .track import dp_beats
 
 __all__ = ["beat_track", "track_envelope", "beat_frames", "beat_f_measure", "BeatScore",
            "no_beat_hint", "MIN_DURATION", "SILENCE_PEAK"]
@@ -49,12 +51,14 @@ def no_beat_hint(silence: bool = False) -> str:
 def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
                    config: BeatConfig = DEFAULT_CONFIG, name: str = "audio",
                    duration: float | None = None, peak: float = 1.0,
-                   allow_no_beats: bool = False) -> tuple[float, np.ndarray]:
+                   allow_no_beats: bool = False,
+                   tracker: Callable[..., np.ndarray] = dp_beats) -> tuple[float, np.ndarray]:
     """Tempo and beat times from an onset envelope, with the checks that refuse silence
     and pulseless sound.
 
     The tempo path (:func:`rdkit_dance.audio.tempo.tempo_curve`) gives a tempo per frame;
-    librosa's dynamic-programming tracker places beats on strong onsets that keep to it.
+    the dynamic-programming tracker (:func:`rdkit_dance.audio.track.dp_beats`, Ellis 2007)
+    places beats on strong onsets that keep to it.
 
     Parameters
     ----------
@@ -74,6 +78,11 @@ def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
         Largest absolute sample (silence check).
     allow_no_beats : bool
         Return ``(0.0, [])`` instead of raising when there is no beat.
+    tracker : callable
+        ``tracker(onset, bpm, frame_rate, tightness=...)`` -> beat frames: ours
+        (:func:`~rdkit_dance.audio.track.dp_beats`) or librosa's
+        (:func:`~rdkit_dance.audio.track.librosa_dp_beats`, the same frames; for
+        comparisons).
 
     Returns
     -------
@@ -89,8 +98,6 @@ def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
         pulse (``beat_clarity < config.min_clarity``) or onsets too weak at the beats,
         unless ``allow_no_beats``. The message names the options that change this.
     """
-    import librosa
-
     from .tempo import beat_clarity, tempo_curve
     env = np.asarray(env, np.float32)
     times = np.asarray(times, np.float64)
@@ -121,14 +128,12 @@ def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
     fps_env = sr / config.hop_length
     # Zeros either side (2 s) keep the tracker's edge effects off the music: without them
     # its local score is cut off at the ends and it pulled the last beat ~0.1 s early on
-    # short clips. Beats that land in the padding are dropped. librosa's tracker takes a
-    # tempo per frame: the path's, held at its ends over the padding.
+    # short clips. Beats that land in the padding are dropped. The tracker takes a tempo
+    # per frame: the path's, held at its ends over the padding.
     pad = int(round(2.0 * fps_env))
     padded = np.concatenate([np.zeros(pad, env.dtype), env, np.zeros(pad, env.dtype)])
     bpm = np.pad(curve.at(np.arange(len(env)) / fps_env), pad, mode="edge")
-    _, frames = librosa.beat.beat_track(onset_envelope=padded, sr=sr,
-                                        hop_length=config.hop_length, bpm=bpm,
-                                        tightness=config.tightness, trim=True, units="frames")
+    frames = tracker(padded, bpm, float(sr) / config.hop_length, tightness=config.tightness)
     frames = np.asarray(frames, dtype=np.int64) - pad
     frames = frames[(frames >= 0) & (frames < len(env))]
     if len(frames) < 2:
@@ -153,7 +158,7 @@ def track_envelope(env: np.ndarray, times: np.ndarray, sr: int,
 
 def beat_track(y: np.ndarray, sr: int, config: BeatConfig = DEFAULT_CONFIG,
                allow_no_beats: bool = False, name: str = "audio") -> tuple[float, np.ndarray]:
-    """Tempo and beat times of a mono signal (librosa's dynamic-programming tracker).
+    """Tempo and beat times of a mono signal (the dynamic-programming tracker, Ellis 2007).
 
     Parameters
     ----------

@@ -6,9 +6,12 @@
   fed block by block, so an hour of audio costs a few MB and gives the same frames as the
   whole.
 - :func:`onset_envelope`: the same on an array.
+- :func:`mel_filterbank`: the mel triangles the flux is averaged over (the values of
+  ``librosa.filters.mel(..., norm=None)``, in our numpy: the onset envelope imports no
+  librosa).
 
 Not here: reading files (:mod:`rdkit_dance.audio.io`), tempo and beats
-(:mod:`rdkit_dance.audio.beats`). librosa and scipy are imported inside the functions.
+(:mod:`rdkit_dance.audio.beats`). ``scipy.fft`` is imported inside the functions.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ import numpy as np
 from ..errors import AudioError
 from .io import BLOCK_SECONDS
 
-__all__ = ["BeatConfig", "DEFAULT_CONFIG", "OnsetStream", "onset_envelope"]
+__all__ = ["BeatConfig", "DEFAULT_CONFIG", "OnsetStream", "onset_envelope", "mel_filterbank"]
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -162,6 +165,72 @@ class BeatConfig:
 DEFAULT_CONFIG = BeatConfig()
 
 
+# ----------------------------------------------------------------------------- mel filterbank
+
+def _hz_to_mel(f: np.ndarray) -> np.ndarray:
+    """Slaney's mel scale (the Auditory Toolbox's, librosa's default ``htk=False``): linear,
+    3 mels per 200 Hz, below 1 kHz; logarithmic, 27 mels per factor 6.4, above."""
+    f = np.asarray(f, np.float64)
+    f_sp, min_log_hz = 200.0 / 3, 1000.0
+    min_log_mel, logstep = min_log_hz / f_sp, np.log(6.4) / 27.0
+    mels = f / f_sp
+    log = f >= min_log_hz
+    return np.where(log, min_log_mel + np.log(np.where(log, f, min_log_hz) / min_log_hz)
+                    / logstep, mels)
+
+
+def _mel_to_hz(m: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_hz_to_mel`."""
+    m = np.asarray(m, np.float64)
+    f_sp, min_log_hz = 200.0 / 3, 1000.0
+    min_log_mel, logstep = min_log_hz / f_sp, np.log(6.4) / 27.0
+    freqs = f_sp * m
+    log = m >= min_log_mel
+    freqs[log] = min_log_hz * np.exp(logstep * (m[log] - min_log_mel))
+    return freqs
+
+
+def mel_filterbank(sr: float, n_fft: int, n_mels: int, fmin: float = 0.0,
+                   fmax: float | None = None) -> np.ndarray:
+    """Triangular mel filters with peak 1, on the bins of an ``n_fft`` real FFT.
+
+    ``n_mels + 2`` edge frequencies equally spaced on Slaney's mel scale from ``fmin`` to
+    ``fmax``; filter ``i`` rises linearly from edge ``i`` to 1 at edge ``i + 1`` and falls to
+    0 at edge ``i + 2``. These are the values of ``librosa.filters.mel(sr=sr, n_fft=n_fft,
+    n_mels=n_mels, fmin=fmin, fmax=fmax, norm=None)`` (the same float64 arithmetic, rounded
+    to float32 once; ``tests/test_audio.py`` checks them bit for bit), computed here so the
+    onset envelope does not import librosa (its import costs seconds: docs/benchmarks.md).
+
+    Parameters
+    ----------
+    sr : float
+        Sample rate, Hz.
+    n_fft : int
+        FFT length, samples; the filters have ``1 + n_fft // 2`` bins.
+    n_mels : int
+        Number of filters.
+    fmin, fmax : float
+        Lowest and highest edge, Hz (``fmax`` defaults to ``sr / 2``).
+
+    Returns
+    -------
+    np.ndarray [shape=(n_mels, 1 + n_fft // 2), float32]
+        Filter weights, each row's peak about 1 (exactly 1 where a bin sits on a centre).
+    """
+    if not (n_fft >= 2 and n_mels >= 1 and sr > 0):
+        raise AudioError(f"mel_filterbank wants sr > 0, n_fft >= 2 and n_mels >= 1, got "
+                         f"sr={sr!r}, n_fft={n_fft!r}, n_mels={n_mels!r}")
+    if fmax is None:
+        fmax = float(sr) / 2
+    fft_hz = np.fft.rfftfreq(n=int(n_fft), d=1.0 / sr)                   # (n_bins,)
+    edges = _mel_to_hz(np.linspace(_hz_to_mel(fmin), _hz_to_mel(fmax), int(n_mels) + 2))
+    width = np.diff(edges)                                                # (n_mels + 1,)
+    ramps = edges[:, None] - fft_hz[None, :]                              # (n_mels + 2, n_bins)
+    rising = -ramps[:-2] / width[:-1, None]
+    falling = ramps[2:] / width[1:, None]
+    return np.maximum(0, np.minimum(rising, falling)).astype(np.float32)
+
+
 # ----------------------------------------------------------------------------- onset envelope
 
 class OnsetStream:
@@ -177,15 +246,13 @@ class OnsetStream:
     """
 
     def __init__(self, sr: int, cfg: BeatConfig):
-        import librosa
         self.sr, self.cfg = sr, cfg
         self.hop, self.n_fft = cfg.hop_length, cfg.n_fft
         if self.n_fft < self.hop:
             raise ValueError(f"n_fft ({self.n_fft}) must be at least hop_length ({self.hop})")
         # Unnormalised triangles (peak 1): a full-scale sine at a band centre has mel power
         # about (n_fft / 4)^2, which fixes the dB reference for the floor.
-        self.mel = librosa.filters.mel(sr=sr, n_fft=self.n_fft, n_mels=cfg.n_mels,
-                                       norm=None).astype(np.float32)
+        self.mel = mel_filterbank(sr, self.n_fft, cfg.n_mels)
         self.window = np.hanning(self.n_fft + 1)[:-1].astype(np.float32)
         ref_db = 20.0 * np.log10(self.n_fft / 4.0)
         self.amin = np.float32(10.0 ** ((ref_db - cfg.floor_db) / 10.0))
