@@ -184,8 +184,9 @@ def plan_top_keys(key_frames: Sequence[int], key_top: Sequence[int]
                   ) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """Reconcile key motions that share a top code slot (a decision the paper leaves open).
 
-    A key frame f claims top slot ``f // 16``. At 3.75 Hz there are one or two top codes per
-    beat, so consecutive key frames often fall into one slot, each with its own top code.
+    A key frame f claims top slot ``f // 16``. Two key frames share a slot only when they are
+    under 16 frames apart (above 225 BPM: very fast music, or a track beat-tracked at double
+    time), but then each comes with its own top code.
     The top sequence has one code per slot for the whole dance, decided once, so only one can
     stay: the key whose frame is nearest the slot's centre (frame ``16 s + 7.5``, the key that
     best represents the slot; ties go to the earlier key). The other keys keep their bottom
