@@ -137,7 +137,7 @@ def tidy(nb: "object") -> list[str]:
                     data["text/html"] = NOTE_HTML
                 data.pop("text/plain", None)
             text = json.dumps(out.get("data", out.get("text", "")))
-            if any(p in text for p in local):
+            if any(p in text for p in local) and f"cell {i}" not in found:
                 found.append(f"cell {i}")
     return found
 
