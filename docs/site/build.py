@@ -136,6 +136,8 @@ def tidy(nb: "object") -> list[str]:
                 if "text/html" not in data:
                     data["text/html"] = NOTE_HTML
                 data.pop("text/plain", None)
+            if out.get("name") == "stderr":  # not published (conf.py: nb_output_stderr)
+                continue
             text = json.dumps(out.get("data", out.get("text", "")))
             if any(p in text for p in local) and f"cell {i}" not in found:
                 found.append(f"cell {i}")
