@@ -17,7 +17,11 @@ from rdkit_dance.audio import (AudioError, BeatConfig, Music, OnsetStream,  # no
                                beat_options_from_args, beat_track, click_track, load_audio,
                                load_music, onset_envelope, pulse_clarity, resolve_music_path,
                                stream_audio, tempo_curve)
+from rdkit_dance.audio.beats import track_envelope  # noqa: E402
 from rdkit_dance.audio.io import ffmpeg_exe  # noqa: E402
+from rdkit_dance.audio.onset import mel_filterbank  # noqa: E402
+from rdkit_dance.audio.track import dp_beats, librosa_dp_beats  # noqa: E402
+from rdkit_dance.datasets import sample_corpus_path  # noqa: E402
 from rdkit_dance.synth_music import STYLES, synth_music, vary_tempo, write_audio  # noqa: E402
 
 REAL_MUSIC = Path("/work/shared/data/real/music")
@@ -214,6 +218,140 @@ def test_beat_clarity_separates_pulse_from_noise(track):
         e, _ = onset_envelope((noise / np.abs(noise).max() * 0.5).astype(np.float32), SR)
         assert beat_clarity(e, SR) < BeatConfig().min_clarity
     assert beat_clarity(env, SR) == beat_clarity(env, SR)          # fixed seed, same value
+
+
+# ----------------------------------------------------------------------------- our tracker
+
+@pytest.mark.filterwarnings("ignore:Empty filters")       # librosa's, on 128 bands at 8 kHz
+@pytest.mark.parametrize("sr", [8000, 16000, 22050, 44100, 48000])
+def test_mel_filterbank_is_librosas(sr):
+    # Bit for bit: the onset envelope computed with it is then the same as with librosa's.
+    librosa = pytest.importorskip("librosa")
+    for n_fft, n_mels, fmin, fmax in [(1024, 64, 0.0, None), (2048, 128, 0.0, None),
+                                      (512, 40, 0.0, None), (1024, 32, 60.0, 5000.0)]:
+        ours = mel_filterbank(sr, n_fft, n_mels, fmin=fmin, fmax=fmax)
+        theirs = librosa.filters.mel(sr=sr, n_fft=n_fft, n_mels=n_mels, fmin=fmin,
+                                     fmax=fmax, norm=None)
+        assert ours.dtype == np.float32 and ours.shape == (n_mels, 1 + n_fft // 2)
+        np.testing.assert_array_equal(ours, theirs)
+    # Triangles of peak at most 1; below 1 kHz the centres are 200/3 Hz apart (Slaney).
+    bank = mel_filterbank(sr, 4096, 64)
+    assert bank.max() <= 1.0 and np.all(bank >= 0)
+    with pytest.raises(AudioError, match="n_mels >= 1"):
+        mel_filterbank(sr, 1024, 0)
+
+
+def test_mel_filterbank_known_centres():
+    # Bins 10 Hz apart (sr 40960, n_fft 4096); 13 filters between 0 and 1000 Hz (15 mel,
+    # all in the linear part of Slaney's scale, 200/3 Hz a mel): their 15 edges are
+    # 1000/14 Hz apart, and each filter peaks at the bin nearest its centre.
+    bank = mel_filterbank(40960, 4096, 13, fmax=1000.0)
+    peaks = np.argmax(bank, axis=1) * 10.0
+    centres = np.arange(1, 14) * 1000.0 / 14
+    assert np.all(np.abs(peaks - centres) <= 5.0)
+
+
+def test_dp_beats_known_answers():
+    fps = SR / 256
+    onset = np.zeros(3000, np.float32)
+    pulses = np.arange(100, 2900, 43)
+    onset[pulses] = 1.0
+    np.testing.assert_array_equal(dp_beats(onset, 60 * fps / 43, fps), pulses)
+    # A missing pulse is bridged, an off-beat onset ignored: the tempo holds.
+    gap = onset.copy()
+    gap[pulses[10]] = 0.0
+    gap[pulses[20] + 20] = 1.0
+    np.testing.assert_array_equal(dp_beats(gap, 60 * fps / 43, fps), pulses)
+    assert len(dp_beats(np.zeros(500, np.float32), 120.0, fps)) == 0
+
+
+def test_dp_beats_bad_input():
+    fps = SR / 256
+    onset = np.ones(400, np.float32)
+    with pytest.raises(AudioError, match="1-D onset envelope"):
+        dp_beats(onset.reshape(20, 20), 120.0, fps)
+    with pytest.raises(AudioError, match="NaN or inf"):
+        dp_beats(np.r_[onset, np.nan], 120.0, fps)
+    with pytest.raises(AudioError, match="one per envelope frame"):
+        dp_beats(onset, np.full(10, 120.0), fps)
+    with pytest.raises(AudioError, match="finite and > 0"):
+        dp_beats(onset, -120.0, fps)
+    with pytest.raises(AudioError, match="tightness must be > 0"):
+        dp_beats(onset, 120.0, fps, tightness=0.0)
+    with pytest.raises(AudioError, match="too fast"):
+        dp_beats(onset, 5000.0, fps)
+
+
+def test_dp_beats_is_librosas_on_random_envelopes():
+    # The same frames as librosa.beat.beat_track for any envelope, tempo path, tightness
+    # and trim (the arithmetic is the same, float summation order included).
+    pytest.importorskip("librosa")
+    rng = np.random.default_rng(0)
+    for trial in range(40):
+        n = int(rng.integers(50, 3000))
+        onset = rng.random(n) ** int(rng.integers(1, 6))
+        onset = onset.astype(np.float32 if trial % 2 else np.float64)
+        onset[:int(rng.integers(0, n // 3))] = 0.0
+        fps = float(rng.choice([SR / 256, SR / 512, 100.0]))
+        bpm = (float(rng.uniform(40, 240)) if trial % 3 == 0 else
+               np.clip(np.exp(np.cumsum(rng.normal(0, 0.01, n))) * rng.uniform(60, 180),
+                       30, 300))
+        tight, trim = float(rng.choice([100.0, 10.0, 400.0])), bool(trial % 5)
+        np.testing.assert_array_equal(dp_beats(onset, bpm, fps, tight, trim),
+                                      librosa_dp_beats(onset, bpm, fps, tight, trim))
+
+
+def _same_beats_as_librosa(music, config=BeatConfig()):
+    """``track_envelope`` with librosa's tracker gives ``music``'s tempo and beats."""
+    tempo, beats = track_envelope(music.onset_env, music.onset_times, music.sr, config,
+                                  duration=music.duration, tracker=librosa_dp_beats)
+    assert tempo == music.tempo
+    np.testing.assert_array_equal(beats, music.beat_times)
+
+
+@pytest.mark.parametrize("make, config", [
+    (lambda: synth_music("breaking", 150.0, duration=12.0, seed=7).y, BeatConfig()),
+    (lambda: synth_music("slow_waltz", 84.0, duration=24.0, seed=84).y, BeatConfig()),
+    (lambda: synth_music("tresillo", 100.0, duration=24.0, seed=100).y,
+     BeatConfig(metre_fit=0)),
+    (lambda: synth_music("house", 120, duration=16.0, seed=3).y,
+     BeatConfig(tempo_range=(50, 70))),
+    (lambda: vary_tempo(synth_music("house", 120.0, duration=36.0, seed=1), depth=0.15,
+                        cycle=12.0).y, BeatConfig()),
+    (lambda: np.concatenate([synth_music("house", 100, n_beats=40, seed=1).y,
+                             synth_music("popping", 150, n_beats=60, seed=2).y]),
+     BeatConfig(tightness=400.0)),
+], ids=["breaking150", "slow_waltz84", "tresillo_no_metre", "house_range", "rubato",
+        "tempo_change"])
+def test_dp_beats_is_librosas_on_procedural_tracks(make, config):
+    pytest.importorskip("librosa")
+    _same_beats_as_librosa(load_music((make(), SR), config=config), config)
+
+
+def test_dp_beats_is_librosas_on_the_sample_corpus():
+    pytest.importorskip("librosa")
+    files = sorted((sample_corpus_path() / "music").glob("*.ogg"))
+    assert files
+    for f in files:
+        _same_beats_as_librosa(load_music(f, keep_audio=0))
+
+
+@pytest.mark.skipif(not REAL_MUSIC.is_dir(), reason="shared real recordings not here")
+def test_dp_beats_is_librosas_on_real_recordings():
+    pytest.importorskip("librosa")
+    for f in sorted(REAL_MUSIC.glob("*.ogg")):
+        _same_beats_as_librosa(load_music(f, keep_audio=0))
+
+
+def test_load_music_imports_no_librosa(files):
+    # The generate path: librosa's import (numba and its caches) cost about 5 s a process.
+    code = ("import sys; from rdkit_dance.audio import load_music; "
+            f"m = load_music({str(files['.wav'])!r}); assert m.n_beats > 10; "
+            "print(sorted(m for m in ('librosa', 'numba', 'scipy.signal', 'matplotlib', "
+            "'networkx', 'torch') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
 
 
 # ----------------------------------------------------------------------------- real music
