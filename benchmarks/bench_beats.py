@@ -26,6 +26,10 @@ Sections (all by default; pick some with ``--sections``):
   folded on 1-16 pulses): the evidence for which beat is right, in ``docs/music.md``.
 - ``refuse``: white, pink and brown noise, randomly timed clicks and silence: which are
   refused, with their beat clarity (1 = no more regular than shuffled).
+- ``tracker`` (only when asked for): our dynamic-programming tracker
+  (:func:`rdkit_dance.audio.track.dp_beats`) against librosa's on the same envelopes and
+  tempo paths: beats that differ (target 0), milliseconds each, and what importing each
+  costs a fresh process.
 
 ``--long MINUTES`` instead writes an hour-long (or any length) synthetic file to a temporary
 folder and measures what :func:`rdkit_dance.audio.load_music` costs on it: seconds and peak
@@ -38,6 +42,7 @@ Usage::
     python benchmarks/bench_beats.py --sections grid --hop 512 --n-fft 2048
     python benchmarks/bench_beats.py --metre-fit 0        # without the metre factor
     python benchmarks/bench_beats.py --sections evidence  # which beat the onsets support
+    python benchmarks/bench_beats.py --sections tracker   # our tracker = librosa's?
     python benchmarks/bench_beats.py --long 60            # hour-long file: time and memory
 """
 from __future__ import annotations
@@ -356,6 +361,70 @@ def run_refuse(cfg: BeatConfig) -> dict:
     return dict(rows=rows)
 
 
+def run_tracker(cfg: BeatConfig, folder: str | None) -> dict:
+    """Our tracker against ``librosa.beat.beat_track`` fed the same envelope and tempo path:
+    the sample corpus, a 12-track ``rdkit-dance synth`` corpus (or ``folder``), the shared
+    real recordings and the hard procedural tracks."""
+    from rdkit_dance.audio import load_music
+    from rdkit_dance.audio.beats import track_envelope
+    from rdkit_dance.audio.track import dp_beats, librosa_dp_beats
+    from rdkit_dance.datasets import sample_corpus_path
+    from rdkit_dance.synth import make_corpus
+    tmp = None
+    if folder is None:
+        tmp = tempfile.TemporaryDirectory()
+        make_corpus(tmp.name, n_clips=12, seed=5, duration=24.0, dances_per_track=1)
+        folder = tmp.name
+    sources = [(f.name, f) for f in sorted((sample_corpus_path() / "music").glob("*.ogg"))]
+    sources += [(f"synth/{f.name}", f) for f in sorted((Path(folder) / "music").glob("*"))]
+    sources += [(f.name[:28], f) for f in sorted(REAL_MUSIC.glob("*.ogg"))]
+    sources += [(f"slow_waltz {t:g}", (synth_music("slow_waltz", t, duration=24.0,
+                                                   seed=int(t)).y, SR)) for t in (80.0, 96.0)]
+    sources += [(f"shuffle {t:g}", (synth_music("shuffle", t, duration=24.0, seed=int(t)).y,
+                                    SR)) for t in (70.0, 160.0)]
+    sources += [(f"rubato {s}", (vary_tempo(synth_music(s, 120.0, duration=36.0, seed=1),
+                                            depth=0.15, cycle=12.0).y, SR))
+                for s in ("house", "waltz")]
+    librosa_dp_beats(np.ones(100, np.float32), 120.0, SR / 256)     # compile before timing
+    rows = []
+    print(f"{'track':32s} {'beats':>5s} {'differ':>6s} {'ours ms':>8s} {'librosa ms':>10s}")
+    for name, src in sources:
+        m = load_music(src, config=cfg, keep_audio=0)
+        times = {}
+        for label, tracker in (("ours", dp_beats), ("librosa", librosa_dp_beats)):
+            spent = []
+
+            def timed(*a, tracker=tracker, spent=spent, **k):     # the tracker alone
+                t0 = time.perf_counter()
+                out = tracker(*a, **k)
+                spent.append(1000 * (time.perf_counter() - t0))
+                return out
+            _, beats = track_envelope(m.onset_env, m.onset_times, m.sr, cfg,
+                                      duration=m.duration, tracker=timed)
+            times[label] = (spent[0], beats)
+        ours, theirs = times["ours"][1], times["librosa"][1]
+        differ = len(np.setxor1d(ours, theirs))           # beats in one list only
+        rows.append(dict(track=name, beats=len(ours), differ=int(differ),
+                         same=bool(np.array_equal(ours, theirs)),
+                         ours_ms=times["ours"][0], librosa_ms=times["librosa"][0]))
+        print(f"{name:32s} {len(ours):5d} {differ:6d} {times['ours'][0]:8.0f} "
+              f"{times['librosa'][0]:10.0f}")
+    imports = {}
+    for label, mod in (("ours", "rdkit_dance.audio.track"), ("librosa", "librosa.beat")):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", f"import {mod}"], check=True)
+        imports[label] = time.perf_counter() - t0
+    same = sum(r["same"] for r in rows)
+    print(f"identical beats on {same} of {len(rows)} tracks; median ms per track (the tracker "
+          f"alone) ours {np.median([r['ours_ms'] for r in rows]):.0f}, librosa "
+          f"{np.median([r['librosa_ms'] for r in rows]):.0f}; a fresh process importing "
+          f"rdkit_dance.audio.track: {imports['ours']:.2f} s, librosa.beat: "
+          f"{imports['librosa']:.2f} s")
+    if tmp is not None:
+        tmp.cleanup()
+    return dict(rows=rows, identical=same, tracks=len(rows), import_s=imports)
+
+
 _CHILD = r"""
 import json, sys, time
 def peak_mb():
@@ -453,7 +522,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--folder", default=None, help="where --long writes its file")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--sections", nargs="*", default=["grid", "corpus", "hard", "real", "refuse"],
-                    choices=["grid", "corpus", "hard", "real", "refuse", "evidence"])
+                    choices=["grid", "corpus", "hard", "real", "refuse", "evidence",
+                             "tracker"])
     ap.add_argument("--corpus", default=None, metavar="DIR",
                     help="score this corpus folder instead of a fresh default one")
     ap.add_argument("--clicks", default=None, metavar="DIR",
@@ -498,6 +568,9 @@ def main(argv: list[str] | None = None) -> int:
         if "refuse" in args.sections:
             print("\n== refuse: audio without a pulse")
             res["refuse"] = run_refuse(cfg)
+        if "tracker" in args.sections:
+            print("\n== tracker: ours against librosa's on the same envelopes and tempo paths")
+            res["tracker"] = run_tracker(cfg, args.corpus)
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1))
     return 0
