@@ -166,3 +166,39 @@ def test_bvh_corpus_on_cmu_salsa(tmp_path):
     assert ready.info["beats"] == {"motion": 3}
     gaps = np.diff(ready["60_01_scaled"].extra["beat_frames"])
     assert 15 <= np.median(gaps) <= 60            # 60-240 beats per minute
+
+
+def test_augmented_windows_are_turned_and_mirrored_copies():
+    """--augment: the same windows, turned about y and mirrored, bones and speeds intact."""
+    import torch
+
+    from rdkit_dance.skeleton import PARENTS
+    from rdkit_dance.train import MotionWindows
+    clips = load_corpus(sample_corpus_path()).train
+    plain = MotionWindows(clips, 64, 16, 0, 60).batcher(0)(5)
+    again = MotionWindows(clips, 64, 16, 0, 60, augment=False).batcher(0)(5)
+    aug = MotionWindows(clips, 64, 16, 0, 60, augment=True).batcher(0)(5)
+    assert torch.equal(plain["rel"], again["rel"])          # off: bitwise the old batches
+    a, b = plain["rel"].reshape(16, 64, 24, 3), aug["rel"].reshape(16, 64, 24, 3)
+    assert not torch.allclose(a, b)
+
+    def bones(r):
+        return torch.stack([(r[..., k, :] - r[..., p, :]).norm(dim=-1)
+                            for k, p in enumerate(PARENTS) if p >= 0], -1)
+    # Heights and bone lengths are kept (up to the left/right swap), so are speeds.
+    assert torch.allclose(a[..., 1].sort(-1).values, b[..., 1].sort(-1).values)
+    assert torch.allclose(bones(a).sort(-1).values, bones(b).sort(-1).values, atol=1e-5)
+    assert torch.allclose(plain["vel"].norm(dim=-1), aug["vel"].norm(dim=-1), atol=1e-5)
+    assert torch.allclose(plain["vel"][..., 1], aug["vel"][..., 1])
+
+
+def test_shipped_real_recording_and_its_credit():
+    from rdkit_dance.audio import load_music
+    from rdkit_dance.datasets import REAL_MUSIC_CREDIT, sample_real_music_path, samples_dir
+    path = sample_real_music_path()
+    assert path.stat().st_size < 300_000
+    m = load_music(path)
+    assert m.tempo == pytest.approx(130, rel=0.05) and m.n_beats >= 60
+    assert "Kevin MacLeod" in REAL_MUSIC_CREDIT and "Attribution 3.0" in REAL_MUSIC_CREDIT
+    readme = (samples_dir() / "README.md").read_text()
+    assert path.name in readme and "creativecommons.org/licenses/by/3.0" in readme
