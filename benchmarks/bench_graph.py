@@ -1,5 +1,5 @@
 """Key-motion transition graph: how well it recovers the generator's chain, and how walks on it
-behave (SPEC section 4, issue 4).
+behave (docs/graph.md).
 
 1. **Recovery.** A sample corpus (``rdkit_dance.synth.make_corpus``, or ``--data``) is made
    from a known key-pose Markov chain per style. The graph is built from its training split

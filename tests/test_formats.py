@@ -1,4 +1,4 @@
-"""Our .npz dance file (SPEC section 8), load_dance/save_dance dispatch, and bad files."""
+"""Our .npz dance file (docs/data.md), load_dance/save_dance dispatch, and bad files."""
 from __future__ import annotations
 
 import pickle
@@ -24,7 +24,7 @@ def test_npz_round_trip_keeps_every_field(tmp_path):
     d = _dance()
     path = save_dance(d, tmp_path / "sub" / "d.npz")
     assert path.is_file() and not list(tmp_path.rglob("*.tmp"))  # written atomically
-    with np.load(path, allow_pickle=False) as z:  # the SPEC section 8 keys, plain arrays
+    with np.load(path, allow_pickle=False) as z:  # the keys of docs/data.md, plain arrays
         assert z["joints"].dtype == np.float32 and z["joints"].shape == (40, 24, 3)
         assert float(z["fps"]) == 60 and str(z["genre"]) == "house" and int(z["seed"]) == 7
         assert z["beat_frames"].dtype.kind == "i" and str(z["music"]) == "track.wav"
