@@ -101,10 +101,11 @@ def choose_style(bundle: Bundle, key_motions: Sequence[Any], genre: str | None =
 
     From ``style_clip`` ("dance like this") if given, else from ``genre``, else from the genre
     the walk's key motions were seen in most (the graph's majority vote). ``(None, genre)``
-    when the bundle's interpolators use no style.
+    when the bundle's interpolators use no style (the genre again the majority vote when none
+    is given, so a dance always says its genre; a one-genre corpus trains without style).
     """
     if bundle.style is None or not bundle.top_model.config.use_style:
-        return None, genre
+        return None, genre or bundle.graph.majority_genre(key_motions)
     if style_clip is not None:
         clip = style_clip.joints if isinstance(style_clip, Dance) else np.asarray(style_clip)
         return bundle.style.style_from_clip(clip), bundle.style.classify(clip)
