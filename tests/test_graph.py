@@ -712,3 +712,26 @@ def test_start_and_restart_plan_for_pins():
             assert w.log[2].how == "restart" and w.nodes[2] == D
             assert w.log[6].how == "pinned" and w.jumps == 1
     assert dead_ends > 0
+
+
+def test_cli_build_finds_beats_for_a_corpus_without_them(tmp_path):
+    # A corpus whose clips carry no beat times and no music: `graph build` gets key frames
+    # from the motion's own beats, as training does, instead of refusing.
+    from rdkit_dance import Dance
+    from rdkit_dance.cli import main
+    from rdkit_dance.datasets import Clip, write_corpus
+    from rdkit_dance.synth import synth_dance
+    clips = []
+    for i, style in enumerate(("house", "waltz")):
+        d, _ = synth_dance(style, np.arange(20) * 0.5, 600, seed=i)
+        path = Dance(joints=d.joints, fps=60).save(tmp_path / f"{style}.npz")
+        clips.append(Clip(name=style, dance=path, music=None, genre=style, split="train"))
+    write_corpus(tmp_path, clips)
+    pytest.importorskip("torch")
+    from rdkit_dance.graph import TransitionGraph
+    from pathlib import Path
+    tok = Path(__file__).resolve().parents[1] / "data" / "samples" / "bundle" / "tokenizer"
+    assert main(["graph", "build", "--data", str(tmp_path), "--tokenizer", str(tok),
+                 "--out", str(tmp_path / "g.json")]) == 0
+    g = TransitionGraph.load(tmp_path / "g.json")
+    assert len(g) > 5 and sorted(g.genres) == ["house", "waltz"]

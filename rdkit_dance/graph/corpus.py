@@ -220,8 +220,9 @@ def _clip_beats(clip: Any, dance: Any, beats: str) -> np.ndarray:
         if f is None:
             f = dance.beat_frames
         if f is None:
-            raise GraphError(f"clip {clip.name!r}: no true beats in the manifest or the dance "
-                             "file; use beats='librosa'")
+            raise GraphError(f"clip {clip.name!r}: no beats in the manifest or the dance file; "
+                             "let rdkit_dance.datasets.prepare_corpus find them (what `rdkit-dance "
+                             "graph build` and `train` do) or use beats='librosa'")
         return f[f < dance.n_frames]     # beats after the dance ends carry no key motion
     if beats == "dance":
         if dance.beat_frames is None:
@@ -391,7 +392,13 @@ def _cmd_build(args: Any) -> int:
     elif args.tokenizer:
         from ..vqvae import Tokenizer
         tok = Tokenizer.load(args.tokenizer)
-    g = build_graph_from_corpus(args.data, tok, beats=args.beats,
+    data = args.data
+    if args.beats == "true":
+        # Clips without beat times get them as training does: the music's (tracked once,
+        # cached in beats.json) or the motion's own (docs/data.md).
+        from ..datasets import prepare_corpus
+        data = prepare_corpus(args.data)
+    g = build_graph_from_corpus(data, tok, beats=args.beats,
                                 split=None if args.split == "all" else args.split, codes=codes)
     if args.tokenizer and args.tokenizer != "oracle":
         g.meta["tokenizer"] = str(args.tokenizer)
