@@ -23,8 +23,9 @@ options that change it (``--min-clarity``, ``--tempo-range``, ``--allow-no-beats
 ``allow_no_beats=True``; clips shorter than :data:`MIN_DURATION` seconds raise; long audio is
 streamed and only its onset envelope kept.
 
-``import rdkit_dance.audio`` is light: librosa, soundfile and scipy are imported inside the
-functions that use them.
+``import rdkit_dance.audio`` is light: soundfile, soxr and scipy are imported inside the
+functions that use them, and loading music imports no librosa (the mel filters and the
+dynamic-programming tracker are ours, beat for beat the same as librosa's: tests compare).
 """
 from __future__ import annotations
 

@@ -340,7 +340,7 @@ class WalkEditor:
             m = music
         else:
             # One slot: clicking "make dance" again after an edit does not track the beats
-            # again (the first time costs seconds: librosa's import and JIT compilation).
+            # again (the first time costs a second or so: reading and tracking the music).
             key = (str(music), max_duration)
             if self._music is None or self._music[0] != key:
                 self._music = (key, load_music(music, fps=FPS, max_duration=max_duration))

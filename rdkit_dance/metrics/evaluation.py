@@ -193,7 +193,7 @@ def _load_dances(paths: Sequence[str], what: str) -> list[Dance]:
 def _beats_from_audio(path: Path, **beat_options: Any) -> np.ndarray:
     """Music beat frames (60 fps) of an audio file, via ``rdkit_dance.audio.load_music``."""
     try:
-        from ..audio import load_music  # librosa, only when beats are tracked
+        from ..audio import load_music  # imported only when beats are tracked
     except ImportError:
         raise MetricsError(f"--music {path}: rdkit_dance.audio.load_music is not available; "
                            "use dances with beat_frames instead") from None
