@@ -22,21 +22,10 @@ __all__ = ["register_cli", "parse_pin", "seed_arg", "positive_float",
            "prepare_outputs", "MAX_SEED"]
 
 
-def _music_file(path: str) -> Path:
-    music = Path(path)
-    if music.is_dir():
-        raise IsADirectoryError(f"{music}: is a folder, not a music file")
-    if not music.is_file():
-        raise FileNotFoundError(f"{music}: no such music file")
-    return music
-
-
 def _cmd_generate(args: Any) -> int:
     from .pipeline import export, generate
 
-    if Path(args.out).suffix.lower() != ".npz":
-        raise ValueError(f"--out {args.out}: the dance file must end in .npz")
-    music = _music_file(args.music)
+    music = Path(args.music)   # checked by the parser (cliargs.input_file): an existing file
     out, bvh, video = prepare_outputs(args.out, args.bvh, args.video)
     dance = generate(music, genre=args.genre, seed=args.seed, bundle=args.models,
                      pinned=dict(args.pin) if args.pin else None,
