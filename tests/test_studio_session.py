@@ -10,6 +10,7 @@ tests/browser/test_studio.py.
 from __future__ import annotations
 
 import json
+import re
 import socket
 import wave
 from pathlib import Path
@@ -357,6 +358,107 @@ def test_exports_name_no_server_path(session):
     with pytest.raises(GraphError, match="export kind"):
         session.export("gif")
     assert not list(session.folder.path.glob("export*"))   # nothing left behind
+
+
+def _short_song(song: Path, seconds: float, folder: Path) -> Path:
+    """The first ``seconds`` of ``song`` as a wav (a shorter video to render)."""
+    import soundfile
+    y, sr = soundfile.read(str(song), frames=int(seconds * soundfile.info(str(song)).samplerate))
+    out = folder / "short.wav"
+    soundfile.write(str(out), y, sr)
+    return out
+
+
+def _ffmpeg_streams(path: Path) -> str:
+    """What ffmpeg (imageio-ffmpeg's binary, an independent reader) says of a file's streams."""
+    import subprocess
+    import imageio_ffmpeg
+    r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)],
+                       capture_output=True, text=True)
+    return r.stderr        # "-i" without an output: exit 1, the streams on stderr
+
+
+def _audio_seconds(path: Path, rate: int = 22050) -> float:
+    """The audio stream's length: its samples decoded by ffmpeg, counted."""
+    import subprocess
+    import imageio_ffmpeg
+    r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(path),
+                        "-map", "0:a:0", "-f", "s16le", "-ac", "1", "-ar", str(rate), "-"],
+                       capture_output=True, check=True)
+    return len(r.stdout) / 2 / rate
+
+
+@pytest.mark.slow
+def test_mp4_export_has_the_dance_and_the_music(bundle, song, tmp_path):
+    pytest.importorskip("pyvista")
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    from rdkit_dance import animate
+    if not animate.rendering_available():
+        pytest.skip("no off-screen rendering here")
+    import soundfile
+    music = _short_song(Path(song), 8.0, tmp_path)
+    seconds = soundfile.info(str(music)).duration
+    s = StudioSession(bundle, folder_root=tmp_path / "sessions")
+    try:
+        s.set_music(music)
+        name, data = s.export("mp4")
+        dance = s.dance
+    finally:
+        s.close()
+    assert name == "short-dance.mp4" and data[4:8] == b"ftyp"       # an ISO media file
+    video = tmp_path / name
+    video.write_bytes(data)
+    streams = _ffmpeg_streams(video)
+    assert re.search(r"Stream #0:0.*Video: h264.*yuv420p", streams), streams
+    assert re.search(r"Stream #0:1.*Audio: aac", streams), streams
+    frames = imageio_ffmpeg.read_frames(str(video))
+    meta = next(frames)
+    w, h = meta["size"]
+    assert w % 16 == 0 and h % 16 == 0 and meta["fps"] == 30.0, meta
+    pictures = [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in frames]
+    # One video frame per 1/30 s of the dance, and the dance lasts the song.
+    assert abs(len(pictures) - round(dance.duration * 30)) <= 1, (len(pictures), dance.duration)
+    assert abs(dance.duration - seconds) <= 1 / 60 + 1e-9
+    assert abs(_audio_seconds(video) - seconds) < 0.1, (_audio_seconds(video), seconds)
+    # A rendered dancer that moves: not blank, and the picture changes over the dance.
+    first, middle = pictures[0].astype(int), pictures[len(pictures) // 2].astype(int)
+    assert first.std() > 5 and np.abs(middle - first).mean() > 1.0
+
+
+# libglvnd's libEGL finds no driver when __EGL_VENDOR_LIBRARY_FILENAMES names no file: the
+# machine of a user without the EGL driver (tests/test_cli_errors.py does the same).
+_GLVND = any(Path(d).is_dir() for d in ("/usr/share/glvnd/egl_vendor.d",
+                                        "/etc/glvnd/egl_vendor.d"))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _GLVND, reason="libEGL is not libglvnd's: its vendor files do not apply")
+def test_mp4_export_without_egl_is_one_line_in_the_page(bundle, song, tmp_path, monkeypatch,
+                                                         capsys):
+    pytest.importorskip("anywidget")
+    pytest.importorskip("pyvista")
+    import ctypes.util
+    if ctypes.util.find_library("OSMesa") is not None:
+        pytest.skip("OSMesa is installed: without EGL, vtk renders with it")
+    from rdkit_dance.studio import StudioPage, Track
+    page = StudioPage(bundle, tracks=[Track("short.wav", _short_song(Path(song), 8.0, tmp_path))],
+                      music=0, folder_root=tmp_path)
+    try:
+        assert page.session.n_beats > 2, page.message.value
+        assert not page.buttons["export-mp4"].disabled
+        for var in ("DISPLAY", "WAYLAND_DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW"):
+            monkeypatch.delenv(var, raising=False)
+        monkeypatch.setenv("__EGL_VENDOR_LIBRARY_FILENAMES", str(tmp_path / "no-vendor.json"))
+        page.buttons["export-mp4"].click()
+        msg = page.message.value
+        assert "⚠ off-screen rendering with pyvista/vtk is unavailable" in msg, msg
+        assert "apt-get install libegl1 libegl-mesa0" in msg and "internal error" not in msg
+        assert "\n" not in msg and "Traceback" not in capsys.readouterr().err
+        assert not page.buttons["export-bvh"].disabled          # the page goes on
+        page.buttons["export-bvh"].click()
+        assert "-dance.bvh:" in page.message.value, page.message.value
+    finally:
+        page.close()
 
 
 # -- the page, from Python --------------------------------------------------------------------------

@@ -20,7 +20,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..errors import RdkitDanceError
+from ..errors import RdkitDanceError, RenderingUnavailable
 from .session import EXPORTS, StudioSession, label
 from .uploads import MUSIC_SUFFIXES, WALK_SUFFIX, check_upload, max_upload_bytes
 from .widgets import CandidatePanel, Downloader, Thumbs, Timeline, Uploader
@@ -35,8 +35,10 @@ BUTTONS = ("use-track", "pin", "re-walk", "undo", "generate", "export-npz", "exp
 MIME = {"npz": "application/octet-stream", "bvh": "text/plain", "mp4": "video/mp4",
         "walk": "application/json"}
 #: Input errors a button reports in one line (anything else is a bug: also one line, plus
-#: the traceback in the server log).
-USER_ERRORS = (RdkitDanceError, ValueError, OSError, KeyError, LookupError)
+#: the traceback in the server log). A machine without off-screen OpenGL is one of them: the
+#: MP4 export and the player say which packages to install, as the command line does.
+USER_ERRORS = (RdkitDanceError, ValueError, OSError, KeyError, LookupError,
+               RenderingUnavailable)
 
 
 class Track:
