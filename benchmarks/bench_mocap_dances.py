@@ -104,6 +104,108 @@ def graph_stats(graph) -> dict:
             "entropy_bits": float(np.average(ent, weights=w))}
 
 
+def motion_speeds(joints: np.ndarray, fps: float = 60.0) -> dict:
+    """Root horizontal speed, root-relative joint speed and world joint speed, m/s (means
+    over frames and joints)."""
+    j = np.asarray(joints, np.float64)
+    d = np.diff(j, axis=0) * fps
+    rel = np.diff(j - j[:, :1], axis=0) * fps
+    return {"root_xz": float(np.linalg.norm(d[:, 0, [0, 2]], axis=-1).mean()),
+            "relative": float(np.linalg.norm(rel[:, 1:], axis=-1).mean()),
+            "world": float(np.linalg.norm(d, axis=-1).mean())}
+
+
+def holds(codes: np.ndarray) -> float:
+    """Share of codes equal to their predecessor."""
+    c = np.asarray(codes)
+    return float((c[1:] == c[:-1]).mean()) if len(c) > 1 else 0.0
+
+
+def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
+    """Where the speed is lost: each stage from the data to a generated dance, measured on the
+    held-out takes against the data (speeds, bottom-code holds, Dist_k and FID_k over 10-s
+    windows against the real test windows).
+
+    * ``data``: the real takes; ``tokenizer``: their own codes decoded (the floor);
+    * ``copy_keys``: the takes' own key motions at their own key frames, every code between
+      them a copy of the nearer key (no interpolator);
+    * ``interpolated``: the same key motions filled by the interpolators with ``gen_opts``;
+    * ``generated``: walked key motions (``generate``, seeds), as a user gets them;
+    each decoded stage raw (``decode_chunked``, feet on the floor) and ``+finish`` (rigid
+    bones and the foot cleanup, :func:`rdkit_dance.pipeline.finish_joints`).
+    """
+    from rdkit_dance.contact import feet_on_floor
+    from rdkit_dance.interpolator import interpolate_dance
+    from rdkit_dance.metrics import diversity, fid, kinetic_features
+    from rdkit_dance.pipeline import choose_style, finish_joints, generate, generation_options
+    from rdkit_dance.train.span_joints import copy_key_codes, key_frames_for_codes
+    tok = bundle.tokenizer
+    used = generation_options(bundle, gen_opts)
+    style, _ = choose_style(bundle, [], "salsa" if "salsa" in bundle.graph.genres else None)
+    stages: dict[str, list] = {}
+    codes_of: dict[str, list] = {}
+
+    def add(name, joints, bottom=None):
+        stages.setdefault(name, []).append(np.asarray(joints, np.float64))
+        if bottom is not None:
+            codes_of.setdefault(name, []).append(bottom)
+
+    def decoded(top, bottom, n):
+        return feet_on_floor(tok.decode_chunked(top, bottom, np.zeros(3), n))
+
+    for c, joints, beats in test:
+        n = len(joints)
+        add("data", joints)
+        top, bottom = tok.encode(joints)
+        raw = decoded(top, bottom, n)
+        add("tokenizer", raw, bottom)
+        add("tokenizer+finish", finish_joints(raw))
+        frames = key_frames_for_codes(beats, n)
+        km = [(int(top[f // 16]), int(bottom[f // 4])) for f in frames]
+        ct, cb = copy_key_codes(frames, km, n)
+        raw = decoded(ct, cb, n)
+        add("copy_keys", raw, cb)
+        add("copy_keys+finish", finish_joints(raw))
+        for s in seeds:
+            t = used["interp_temperature"]
+            it, ib = interpolate_dance(bundle.top_model, bundle.bottom_model, frames, km, n,
+                                       style=style, temperature=t, top_k=used["interp_top_k"],
+                                       seed=s if t > 0 else None,
+                                       repeat_penalty=used["repeat_penalty"],
+                                       **{arg: used[k] for k, arg in EXTRA_DECODING.items()
+                                          if k in used})
+            raw = decoded(it, ib, n)
+            add("interpolated", raw, ib)
+            add("interpolated+finish", finish_joints(raw))
+            music = music_on_beats(beats, n)
+            d = generate(music, seed=s, bundle=bundle, generation=gen_opts, rigid=False,
+                         clean_feet=False, **kwargs)
+            add("generated", d.joints, d.bottom_codes)
+            add("generated+finish", finish_joints(d.joints))
+    kw = lambda js: np.stack([kinetic_features(w) for j in js for w in windows(j)])  # noqa: E731
+    k_test = kw(stages["data"])
+    k_real = np.stack([kinetic_features(j) for j in stages["data"]])
+    ref = {k: np.mean([motion_speeds(j)[k] for j in stages["data"]]) for k in
+           ("root_xz", "relative", "world")}
+    out = {}
+    for name, js in stages.items():
+        sp = {k: float(np.mean([motion_speeds(j)[k] for j in js])) for k in ref}
+        row = {f"{k}_speed_ratio": round(sp[k] / ref[k], 3) for k in sp}
+        row["Dist_k_ratio"] = round(diversity(np.stack([kinetic_features(j) for j in js]),
+                                              k_real) / diversity(k_real, k_real), 3)
+        row["FID_k_windows"] = round(fid(kw(js), k_test), 1)
+        if name in codes_of:
+            row["bottom_holds"] = round(float(np.mean([holds(b) for b in codes_of[name]])), 3)
+        out[name] = row
+    out["data_speeds_mps"] = {k: round(float(v), 3) for k, v in ref.items()}
+    return out
+
+
+#: Generation options -> arguments of :func:`rdkit_dance.interpolator.interpolate_dance`
+#: beyond temperature, top-k and the repeat penalty (passed when this version has them).
+EXTRA_DECODING = {"interp_top_p": "top_p", "max_hold": "max_hold"}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--corpus", type=Path, required=True)
@@ -116,6 +218,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--set", nargs="*", default=[], metavar="OPTION=VALUE")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--stages", action="store_true",
+                    help="also measure the speed at every stage from the data to a dance "
+                         "(stage_speeds)")
 
     a = ap.parse_args(argv)
     import torch
@@ -194,6 +299,8 @@ def main(argv=None) -> dict:
     }
     res["FID_k_ratio"] = res["FID_k_windows"] / res["FID_k_windows_real_train"]
     res["contact_speed_ratio"] = res["contact_speed_generated"] / res["contact_speed_real_test"]
+    if a.stages:
+        res["stages"] = stage_speeds(bundle, test, gen_opts, a.seeds, kwargs)
     res["lag_minus_real_train"] = res["lag_generated"] - res["lag_real_train"]
     print(json.dumps(res, indent=1))
     if a.json:

@@ -154,8 +154,11 @@ def generation_options(bundle: Bundle, generation: Mapping[str, Any] | None = No
     ------
     BundleError
         An option name this version does not know (in the bundle or ``generation``).
+    rdkit_dance.errors.InterpolatorError
+        An option value out of range, naming the option and where it was given
+        (:func:`rdkit_dance.interpolator.check_generation_options`).
     """
-    from .interpolator import GENERATION_DEFAULTS
+    from .interpolator import GENERATION_DEFAULTS, check_generation_options
 
     opts = dict(GENERATION_DEFAULTS)
     for where, extra in (("the bundle's manifest", bundle.manifest.get("generation") or {}),
@@ -165,6 +168,7 @@ def generation_options(bundle: Bundle, generation: Mapping[str, Any] | None = No
         if unknown:
             raise BundleError(f"unknown generation option(s) {unknown} in {where}; known: "
                               f"{sorted(opts)}")
+        check_generation_options(extra, where)
         opts.update(extra)
     return opts
 
@@ -221,8 +225,9 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         from ``--tempo-range``, ``--min-clarity``, ``--allow-no-beats``).
     generation : dict, optional
         Generation options over the bundle's stored ones (:func:`generation_options`:
-        ``repeat_penalty``, ``interp_top_k``, ``merge_similar``, ``neighbours``,
-        ``neighbour_weight``, ``interp_temperature``; docs/interpolator.md, docs/graph.md).
+        ``repeat_penalty``, ``interp_top_k``, ``interp_top_p``, ``max_hold``,
+        ``merge_similar``, ``neighbours``, ``neighbour_weight``, ``interp_temperature``;
+        docs/interpolator.md, docs/graph.md).
 
     Returns
     -------
@@ -283,7 +288,8 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
                                         temperature=opts["interp_temperature"],
                                         top_k=opts["interp_top_k"],
                                         seed=seed if opts["interp_temperature"] > 0 else None,
-                                        repeat_penalty=opts["repeat_penalty"])
+                                        repeat_penalty=opts["repeat_penalty"],
+                                        top_p=opts["interp_top_p"], max_hold=opts["max_hold"])
         timings["interpolate"] = time.perf_counter() - t
 
         # 4. Codes -> joints (root path from the velocity decoder), rigid bones, feet on the

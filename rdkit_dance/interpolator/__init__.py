@@ -31,7 +31,8 @@ The rooms, in the order the data flows::
                 options bundles store (GENERATION_DEFAULTS, GENERATION_PRESETS)
     loss.py     end_weight, span_loss (eq. 6), joint_attention_mask (fig. 5)
     network.py  PoseInterpolator (forward, key/value cache, generate, save/load), KVCache
-    decode.py   decode_spans, plan_top_keys, interpolate_dance, load_interpolators
+    decode.py   decode_spans, plan_top_keys, interpolate_dance, load_interpolators; the
+                decoding settings' checks (check_decoding, check_generation_options)
 
 The pictures of the mask and the loss weighting are :mod:`rdkit_dance.views.spans`.
 
@@ -44,7 +45,8 @@ from ..errors import InterpolatorError
 from ..skeleton import BOTTOM_RATE, CODE_RATIO, TOP_RATE
 from .config import (GENERATION_DEFAULTS, GENERATION_PRESETS, METRICS_FILE, PRESETS, TOP_PRESETS,
                      InterpolatorConfig)
-from .decode import decode_spans, interpolate_dance, load_interpolators, plan_top_keys
+from .decode import (DECODING_OPTIONS, check_decoding, check_generation_options,
+                     decode_spans, interpolate_dance, load_interpolators, plan_top_keys)
 from .loss import end_weight, joint_attention_mask, span_loss
 from .network import CHECKPOINT_KIND, KVCache, PoseInterpolator
 
@@ -52,4 +54,5 @@ __all__ = ["InterpolatorConfig", "PoseInterpolator", "InterpolatorError", "end_w
            "span_loss", "joint_attention_mask", "decode_spans", "plan_top_keys",
            "interpolate_dance", "load_interpolators", "KVCache", "TOP_RATE", "BOTTOM_RATE",
            "CODE_RATIO", "PRESETS", "TOP_PRESETS", "METRICS_FILE", "CHECKPOINT_KIND",
-           "GENERATION_DEFAULTS", "GENERATION_PRESETS"]
+           "GENERATION_DEFAULTS", "GENERATION_PRESETS", "DECODING_OPTIONS", "check_decoding",
+           "check_generation_options"]

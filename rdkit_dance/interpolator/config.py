@@ -198,7 +198,9 @@ TOP_PRESETS: dict[str, InterpolatorConfig] = {
 GENERATION_DEFAULTS: dict[str, Any] = {
     "interp_temperature": 0.0,    # 0: greedy argmax
     "interp_top_k": None,         # sampling restricted to the k likeliest codes
+    "interp_top_p": None,         # ... and to the nucleus of this probability (None: off)
     "repeat_penalty": 0.0,        # logit penalty on holding the previous code (decode_spans)
+    "max_hold": None,             # a code held this often in a row must change (None: off)
     "merge_similar": 0.0,         # rdkit_dance.graph.merge_similar share (0: off)
     "neighbours": 0,              # rdkit_dance.graph.neighbour_transitions k (0: off)
     "neighbour_weight": 0.0,      # ... and its weight

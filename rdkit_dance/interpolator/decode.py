@@ -32,7 +32,77 @@ from ..errors import InterpolatorError
 from ..skeleton import BOTTOM_RATE, CODE_RATIO, TOP_RATE
 from .network import PoseInterpolator
 
-__all__ = ["decode_spans", "plan_top_keys", "interpolate_dance", "load_interpolators"]
+__all__ = ["decode_spans", "plan_top_keys", "interpolate_dance", "load_interpolators",
+           "check_decoding", "check_generation_options", "DECODING_OPTIONS"]
+
+#: Generation options (:data:`rdkit_dance.interpolator.GENERATION_DEFAULTS`) that are
+#: decoding settings -> the argument of :func:`interpolate_dance` each one sets.
+DECODING_OPTIONS = {"interp_temperature": "temperature", "interp_top_k": "top_k",
+                    "interp_top_p": "top_p", "repeat_penalty": "repeat_penalty",
+                    "max_hold": "max_hold"}
+
+
+def check_decoding(temperature: float = 0.0, top_k: int | None = None,
+                   top_p: float | None = None, repeat_penalty: float = 0.0,
+                   max_hold: int | None = None, names: dict[str, str] | None = None) -> None:
+    """Refuse decoding settings that mean nothing, naming the setting.
+
+    ``temperature`` finite and >= 0 (0: greedy); ``top_k`` None or an integer >= 1;
+    ``top_p`` None or in (0, 1]; ``repeat_penalty`` finite and >= 0; ``max_hold`` None or an
+    integer >= 1. ``names`` maps these argument names to the names the caller knows them by
+    (the generation options' ``interp_temperature``, ...), for the message.
+
+    Raises
+    ------
+    InterpolatorError
+        A setting out of its range, naming it and its value.
+    """
+    names = names or {}
+
+    def bad(arg: str, value: Any, want: str) -> InterpolatorError:
+        return InterpolatorError(f"{names.get(arg, arg)} must be {want}, got {value!r}")
+
+    def number(x: Any) -> bool:
+        return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+    def integer(x: Any) -> bool:
+        return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+    if not number(temperature) or not np.isfinite(temperature) or temperature < 0:
+        raise bad("temperature", temperature, "a finite number >= 0 (0: greedy)")
+    if top_k is not None and (not integer(top_k) or top_k < 1):
+        raise bad("top_k", top_k, "None or an integer >= 1")
+    if top_p is not None and (not number(top_p) or not 0 < top_p <= 1):
+        raise bad("top_p", top_p, "None or a number in (0, 1]")
+    if not number(repeat_penalty) or not np.isfinite(repeat_penalty) or repeat_penalty < 0:
+        raise bad("repeat_penalty", repeat_penalty, "a finite number >= 0")
+    if max_hold is not None and (not integer(max_hold) or max_hold < 1):
+        raise bad("max_hold", max_hold, "None or an integer >= 1")
+
+
+def check_generation_options(options: dict[str, Any], where: str = "generation") -> None:
+    """Refuse generation option values out of range, naming the option and where it was set.
+
+    Decoding options (:data:`DECODING_OPTIONS`) as :func:`check_decoding`; the walk's
+    ``merge_similar`` and ``neighbour_weight`` in [0, 1], ``neighbours`` an integer >= 0
+    (:func:`rdkit_dance.graph.walk_graph`). Options not named here are not looked at.
+
+    Raises
+    ------
+    InterpolatorError
+        ``"<option> in <where> must be ..., got <value>"``.
+    """
+    given = {arg: options[o] for o, arg in DECODING_OPTIONS.items() if o in options}
+    names = {arg: f"{o} in {where}" for o, arg in DECODING_OPTIONS.items()}
+    check_decoding(**given, names=names)
+    for name in ("merge_similar", "neighbour_weight"):
+        v = options.get(name, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not 0.0 <= v <= 1.0:
+            raise InterpolatorError(f"{name} in {where} must be a number in [0, 1], got {v!r}")
+    k = options.get("neighbours", 0)
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+        raise InterpolatorError(f"neighbours in {where} must be an integer >= 0, got {k!r}")
 
 
 def _check_codes(name: str, codes: np.ndarray, size: int) -> np.ndarray:
@@ -52,7 +122,8 @@ def decode_spans(model: PoseInterpolator, starts: Sequence[int], ends: Sequence[
                  lengths: Sequence[int], style: np.ndarray | None = None,
                  tops: Sequence[np.ndarray] | None = None, offsets: Sequence[int] | None = None,
                  batch_size: int | None = None, temperature: float = 0.0, top_k: int | None = None,
-                 seed: int | None = None, repeat_penalty: float = 0.0) -> list[np.ndarray]:
+                 seed: int | None = None, repeat_penalty: float = 0.0,
+                 top_p: float | None = None, max_hold: int | None = None) -> list[np.ndarray]:
     """Fill in spans between key codes, all in padded batches with a key/value cache.
 
     Parameters
@@ -71,10 +142,15 @@ def decode_spans(model: PoseInterpolator, starts: Sequence[int], ends: Sequence[
         Bottom model: ``start_code % 4`` of each span.
     batch_size : int, optional
         Spans per batch; ``None`` decodes all at once, 1 one at a time.
-    temperature, top_k, seed
-        Sampling (see :meth:`PoseInterpolator.generate`); ``temperature=0`` is greedy.
+    temperature, top_k, top_p, seed
+        Sampling (see :meth:`PoseInterpolator.generate`): softmax at ``temperature``, kept to
+        the ``top_k`` likeliest codes and to the nucleus of probability ``top_p``;
+        ``temperature=0`` is greedy (``top_k`` and ``top_p`` then change nothing).
     repeat_penalty : float
         Subtracted from the logit of the previous code before each pick (0: none).
+    max_hold : int, optional
+        The minimum-change rule: a code held ``max_hold`` times in a row (``p_start``
+        included) is not picked again (None: none).
 
     Returns
     -------
@@ -85,8 +161,9 @@ def decode_spans(model: PoseInterpolator, starts: Sequence[int], ends: Sequence[
     ------
     InterpolatorError
         Span shorter than 2 or longer than ``max_span``, codes outside a codebook, missing or
-        wrong-sized style or top codes.
+        wrong-sized style or top codes, decoding settings out of range (:func:`check_decoding`).
     """
+    check_decoding(temperature, top_k, top_p, repeat_penalty, max_hold)
     cfg = model.config
     n_spans = len(lengths)
     if len(starts) != n_spans or len(ends) != n_spans:
@@ -157,7 +234,8 @@ def decode_spans(model: PoseInterpolator, starts: Sequence[int], ends: Sequence[
                           offset=torch.from_numpy(offsets_a[idx]))
         codes = model.generate(torch.from_numpy(starts_a[idx]), torch.from_numpy(ends_a[idx]), n_t,
                                temperature=temperature, top_k=top_k, generator=gen,
-                               repeat_penalty=repeat_penalty, **kwargs)
+                               repeat_penalty=repeat_penalty, top_p=top_p, max_hold=max_hold,
+                               **kwargs)
         for row, n in zip(codes.numpy(), lengths_a[idx]):
             out.append(row[:n].copy())
     return out
@@ -254,7 +332,8 @@ def interpolate_dance(top_model: PoseInterpolator, bottom_model: PoseInterpolato
                       top_k: int | None = None, seed: int | None = None,
                       batch_size: int | None = None, return_info: bool = False,
                       reuse: tuple[np.ndarray, np.ndarray, dict] | None = None,
-                      repeat_penalty: float = 0.0) -> Any:
+                      repeat_penalty: float = 0.0, top_p: float | None = None,
+                      max_hold: int | None = None) -> Any:
     """Full top and bottom code sequences for a dance with key motions on given frames.
 
     Coarse to fine (paper 2.3): the top model fills every top span, then the bottom model fills
@@ -283,11 +362,13 @@ def interpolate_dance(top_model: PoseInterpolator, bottom_model: PoseInterpolato
     style : np.ndarray [shape=(style_dim,)], optional
         S from :meth:`StyleEncoder.style_for_genre` or ``style_from_clip``; required unless the
         models were trained with ``use_style=False``.
-    temperature, top_k, seed
+    temperature, top_k, top_p, seed
         Sampling; the default ``temperature=0`` is greedy argmax (eq. 4), deterministic.
     repeat_penalty : float
         Logit penalty on holding the previous code, both levels (:func:`decode_spans`; 0:
         none, the paper's decoding).
+    max_hold : int, optional
+        The minimum-change rule of :func:`decode_spans`, both levels (None: none).
     batch_size : int, optional
         Spans per decoding batch (``None``: all at once; 1: one at a time).
     return_info : bool
@@ -364,7 +445,8 @@ def interpolate_dance(top_model: PoseInterpolator, bottom_model: PoseInterpolato
         filled = decode_spans(top_model, slot_codes[todo_top], slot_codes[nxt],
                               [top_spans[k][1] - top_spans[k][0] + 1 for k in todo_top],
                               style=style, batch_size=batch_size, temperature=temperature,
-                              top_k=top_k, seed=seed, repeat_penalty=repeat_penalty)
+                              top_k=top_k, seed=seed, repeat_penalty=repeat_penalty,
+                              top_p=top_p, max_hold=max_hold)
         for k, codes in zip(todo_top, filled):
             a, b = top_spans[k]
             top[a:b + 1] = codes
@@ -390,7 +472,7 @@ def interpolate_dance(top_model: PoseInterpolator, bottom_model: PoseInterpolato
                               offsets=b_start[todo_bot] % CODE_RATIO, batch_size=batch_size,
                               temperature=temperature, top_k=top_k,
                               seed=None if seed is None else seed + 1,
-                              repeat_penalty=repeat_penalty)
+                              repeat_penalty=repeat_penalty, top_p=top_p, max_hold=max_hold)
         for k, codes in zip(todo_bot, filled):
             bottom[b_start[k]:b_end[k] + 1] = codes
     bottom[:b_start[0]] = key_bot[0]

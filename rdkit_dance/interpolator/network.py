@@ -290,15 +290,20 @@ class PoseInterpolator(nn.Module):
                  top_len: torch.Tensor | None = None, offset: torch.Tensor | None = None,
                  temperature: float = 0.0, top_k: int | None = None,
                  generator: torch.Generator | None = None,
-                 repeat_penalty: float = 0.0) -> torch.Tensor:
+                 repeat_penalty: float = 0.0, top_p: float | None = None,
+                 max_hold: int | None = None) -> torch.Tensor:
         """Decode a padded batch of spans with the key/value cache.
 
         Greedy argmax (paper eq. 4) when ``temperature == 0``; otherwise samples from
-        ``softmax(logits / temperature)`` restricted to the ``top_k`` most likely codes, with
-        ``generator`` for reproducibility. ``m_0 = p_start`` and ``m_{N-1} = p_end`` always.
+        ``softmax(logits / temperature)`` restricted to the ``top_k`` most likely codes and to
+        the nucleus of probability ``top_p`` (the fewest likeliest codes whose probabilities
+        sum to at least ``top_p``; Holtzman et al. 2020), with ``generator`` for
+        reproducibility. ``m_0 = p_start`` and ``m_{N-1} = p_end`` always.
         ``repeat_penalty`` is subtracted from the logit of the code just decoded before each
         pick (0: none, the paper's decoding): greedy decoding otherwise holds a code far more
-        often than dancers do (docs/interpolator.md, "Real motion capture").
+        often than dancers do (docs/interpolator.md, "Real motion capture"). ``max_hold``:
+        a code already held ``max_hold`` times in a row (``p_start`` counts) may not come
+        again (None: no such rule).
 
         Returns
         -------
@@ -318,7 +323,13 @@ class PoseInterpolator(nn.Module):
                 if repeat_penalty:
                     logits = logits.scatter_add(-1, out[:, t - 1:t],
                                                 torch.full_like(logits[:, :1], -repeat_penalty))
-                m_t = _pick(logits, temperature, top_k, generator)
+                if max_hold is not None and t >= max_hold:
+                    run = out[:, t - max_hold:t]
+                    held = (run == run[:, -1:]).all(1)
+                    codes = torch.arange(logits.shape[-1], device=logits.device)[None]
+                    logits = logits.masked_fill(held[:, None] & (codes == run[:, -1:]),
+                                                float("-inf"))
+                m_t = _pick(logits, temperature, top_k, generator, top_p)
                 out[:, t] = m_t
                 if t < n_max - 2:
                     logits = self.step(cache, m_t[:, None], n_codes, offset)[:, -1]
@@ -349,12 +360,17 @@ class PoseInterpolator(nn.Module):
 
 
 def _pick(logits: torch.Tensor, temperature: float, top_k: int | None,
-          generator: torch.Generator | None) -> torch.Tensor:
-    """Next code per row: argmax (eq. 4) or temperature/top-k sampling."""
+          generator: torch.Generator | None, top_p: float | None = None) -> torch.Tensor:
+    """Next code per row: argmax (eq. 4) or temperature / top-k / nucleus sampling."""
     if temperature <= 0:
         return logits.argmax(-1)
     logits = logits.float() / temperature
     if top_k is not None and top_k < logits.shape[-1]:
         kth = torch.topk(logits, top_k, dim=-1).values[:, -1:]
         logits = logits.masked_fill(logits < kth, float("-inf"))
+    if top_p is not None and top_p < 1.0:
+        p, order = logits.softmax(-1).sort(-1, descending=True)
+        # Drop a code when the likelier ones already hold top_p; the likeliest always stays.
+        drop = (p.cumsum(-1) - p) >= top_p
+        logits = logits.masked_fill(drop.scatter(-1, order, drop), float("-inf"))
     return torch.multinomial(logits.softmax(-1), 1, generator=generator)[:, 0]
