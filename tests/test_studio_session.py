@@ -503,6 +503,21 @@ def test_the_editor_shows_its_walk_on_the_tracks_beats(bundle):
     assert len(ed.timeline.widget.beat_times) >= 6 and ed.timeline.widget.thumbs
 
 
+def test_the_timeline_and_the_file_widgets_get_the_theme(bundle):
+    # Their colours travel with the widgets (timeline.js and files.js set them as CSS
+    # variables; tests/test_views_theme.py finds none written in studio/).
+    pytest.importorskip("anywidget")
+    from rdkit_dance.studio import Downloader, Thumbs, Timeline
+    from rdkit_dance.views import theme
+    assert Timeline(Thumbs(None)).widget.colors == theme.STUDIO
+    assert Downloader().widget.colors == theme.STUDIO
+    here = Path(rd.__file__).parent / "studio"
+    used = set(re.findall(r"var\(--rd-studio-([a-z_]+)\)", (here / "studio.css").read_text()))
+    painted = set(re.findall(r"colors\(\)\.([a-z_]+)", (here / "timeline.js").read_text()))
+    assert used and painted and used | painted <= set(theme.STUDIO), (used | painted) - set(
+        theme.STUDIO)
+
+
 # -- the command ----------------------------------------------------------------------------------
 def test_serve_refuses_a_taken_port_before_serving():
     with socket.socket() as s:

@@ -1,7 +1,8 @@
 """One home and one look for every picture: rdkit_dance.views and its theme.
 
 The theme is the only source of colours, line widths, colour maps and figure sizes of the
-picture modules (views/, and animate/ with the player's JavaScript and CSS): a
+picture modules (views/, animate/ with the player's JavaScript and CSS, and studio/ with
+the beat timeline's): a
 scan of their source finds no colour or size written anywhere else, and the pictures made
 from it agree (the stick figure's left is the 3-D dancer's left).
 """
@@ -20,12 +21,14 @@ from rdkit_dance.views import theme
 
 PKG = Path(__file__).resolve().parents[1] / "rdkit_dance"
 #: The picture modules, whose look must come from views/theme.py.
-PICTURE_DIRS = ("views", "animate")
+PICTURE_DIRS = ("views", "animate", "studio")
 
 # Keyword arguments and parameters that take a colour, a colour map or a figure size.
 _STYLE_ARGS = {"color", "colors", "c", "cmap", "mec", "mfc", "edgecolor", "edgecolors",
                "facecolor", "facecolors", "fc", "ec", "figsize", "fill", "stroke"}
 _HEX = re.compile(r"#[0-9a-fA-F]{6}\b|#[0-9a-fA-F]{3}\b")
+#: A colour in JavaScript or CSS: hex, or a colour function (rgb(), rgba(), hsl(), hsla()).
+_WEB_COLOR = re.compile(_HEX.pattern + r"|\b(?:rgba?|hsla?)\([^)]*\)")
 
 
 def _literal_style(node: ast.AST) -> bool:
@@ -40,7 +43,7 @@ def style_literals(path: Path) -> list[str]:
     text = path.read_text()
     if path.suffix in (".js", ".css"):
         return [f"{path.name}:{i}: {m.group(0)}" for i, line in enumerate(text.splitlines(), 1)
-                for m in _HEX.finditer(line)]
+                for m in _WEB_COLOR.finditer(line)]
     out = []
     for node in ast.walk(ast.parse(text)):
         if isinstance(node, ast.Constant) and isinstance(node.value, str) \
@@ -76,6 +79,10 @@ def test_the_scan_finds_what_it_looks_for(tmp_path):
     css = tmp_path / "bad.css"
     css.write_text(".a { color: #fff; background: var(--x); }\n")
     assert style_literals(css) == ["bad.css:1: #fff"]
+    js = tmp_path / "bad.js"
+    js.write_text('ctx.fillStyle = "rgba(0, 0, 0, 0.5)";\nctx.fillStyle = colors.wave;\n'
+                  'el.style.color = "hsl(120, 50%, 50%)";\n')
+    assert style_literals(js) == ["bad.js:1: rgba(0, 0, 0, 0.5)", "bad.js:3: hsl(120, 50%, 50%)"]
 
 
 def test_stick_figures_and_the_3d_dancer_share_their_colours():

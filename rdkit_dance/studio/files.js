@@ -7,6 +7,14 @@
 //
 // Download: the kernel sends {type: "download", name, mime} with the file's bytes; the page
 // saves them with an <a download> click and keeps the link visible for another click.
+//
+// Colours: the model's `colors` (rdkit_dance.views.theme.STUDIO) as --rd-studio-<name> CSS
+// variables, which studio.css uses.
+
+function setColors(el, colors) {
+  for (const [name, value] of Object.entries(colors || {}))
+    el.style.setProperty(`--rd-studio-${name}`, value);
+}
 
 function renderUpload({ model, el }) {
   el.classList.add("rd-upload");
@@ -69,6 +77,8 @@ function renderDownload({ model, el }) {
 
 export default {
   render({ model, el }) {
+    setColors(el, model.get("colors"));
+    model.on("change:colors", () => setColors(el, model.get("colors")));
     return model.get("kind") === "download" ? renderDownload({ model, el })
                                              : renderUpload({ model, el });
   },

@@ -4,10 +4,20 @@
 // Clicking a beat (its thumbnail or its line) sets `selected`; the kernel shows that beat's
 // candidates. Pinned beats have a pin mark, locked first/last beats a lock mark, and the spans
 // the next "generate" will decode again are shaded. Everything is drawn from the model's
-// traits, so a re-render (a new view of the same widget) shows the same picture.
+// traits, so a re-render (a new view of the same widget) shows the same picture. Its colours
+// are the model's `colors` (rdkit_dance.views.theme.STUDIO): CSS variables for studio.css,
+// and the canvas's fill styles.
+
+// The theme's colours as --rd-studio-<name> CSS variables on the widget's element.
+function setColors(el, colors) {
+  for (const [name, value] of Object.entries(colors || {}))
+    el.style.setProperty(`--rd-studio-${name}`, value);
+}
 
 function render({ model, el }) {
   el.classList.add("rd-timeline");
+  const colors = () => model.get("colors");
+  setColors(el, colors());
   const scroller = document.createElement("div");
   scroller.className = "rd-tl-scroller";
   const inner = document.createElement("div");
@@ -37,11 +47,11 @@ function render({ model, el }) {
     canvas.style.height = WAVE_H + "px";
     const ctx = canvas.getContext("2d");
     ctx.clearRect(0, 0, width, WAVE_H);
-    ctx.fillStyle = "#f4f4f4";
+    ctx.fillStyle = colors().placeholder;
     ctx.fillRect(0, 0, width, WAVE_H);
     // Spans the next generation decodes again: shaded.
     const times = model.get("beat_times");
-    ctx.fillStyle = "rgba(255, 170, 0, 0.25)";
+    ctx.fillStyle = colors().dirty;
     for (const k of model.get("dirty")) {
       if (k >= 0 && k + 1 < times.length) ctx.fillRect(x(times[k]), 0, x(times[k + 1]) - x(times[k]), WAVE_H);
     }
@@ -49,17 +59,17 @@ function render({ model, el }) {
     const wave = model.get("waveform");
     const cols = wave.length / 2;
     if (cols > 0) {
-      ctx.fillStyle = "#5b7fa6";
+      ctx.fillStyle = colors().wave;
       const mid = WAVE_H / 2, colW = width / cols;
       for (let i = 0; i < cols; i++) {
         const lo = wave[2 * i], hi = wave[2 * i + 1];
         ctx.fillRect(i * colW, mid - hi * mid, Math.max(1, colW), Math.max(1, (hi - lo) * mid));
       }
     }
-    // Beats: a line each; the selected one red.
+    // Beats: a line each; the selected one in the selection's colour.
     const sel = model.get("selected");
     for (let i = 0; i < times.length; i++) {
-      ctx.fillStyle = i === sel ? "#d62728" : "rgba(0, 0, 0, 0.55)";
+      ctx.fillStyle = i === sel ? colors().selected : colors().beat;
       ctx.fillRect(Math.round(x(times[i])), 0, i === sel ? 2 : 1, WAVE_H);
     }
   }
@@ -120,9 +130,9 @@ function render({ model, el }) {
     select(best);
   });
 
-  function redraw() { drawWave(); drawBeats(); }
+  function redraw() { setColors(el, colors()); drawWave(); drawBeats(); }
   redraw();
-  for (const name of ["duration", "waveform", "beat_times", "labels", "thumbs", "pinned",
+  for (const name of ["colors", "duration", "waveform", "beat_times", "labels", "thumbs", "pinned",
                       "locked", "selected", "dirty", "px_per_s", "thumb_px", "caption"]) {
     model.on("change:" + name, redraw);
   }

@@ -23,6 +23,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..views.theme import STUDIO
 from .session import label
 
 __all__ = ["Timeline", "CandidatePanel", "Thumbs", "Uploader", "Downloader", "waveform_columns",
@@ -66,6 +67,9 @@ def _widget_classes() -> tuple[type, type]:
         px_per_s = t.Float(80.0).tag(sync=True)
         thumb_px = t.Int(THUMB_PX).tag(sync=True)
         caption = t.Unicode("").tag(sync=True)
+        # Colours of the picture and its CSS (timeline.js sets them as --rd-studio-* CSS
+        # variables and paints the canvas with them): the one theme's.
+        colors = t.Dict(dict(STUDIO)).tag(sync=True)
 
     class FileWidget(anywidget.AnyWidget):
         """Browser side of :class:`Uploader` / :class:`Downloader` (files.js)."""
@@ -76,6 +80,7 @@ def _widget_classes() -> tuple[type, type]:
         accept = t.Unicode("").tag(sync=True)
         max_bytes = t.Int(0).tag(sync=True)
         chunk_bytes = t.Int(1 << 20).tag(sync=True)
+        colors = t.Dict(dict(STUDIO)).tag(sync=True)      # as the timeline's (files.js)
 
     return TimelineWidget, FileWidget
 

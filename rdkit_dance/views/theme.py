@@ -2,8 +2,9 @@
 
 Every picture of the package reads its look from here: the matplotlib figures
 (:mod:`.figures`, :mod:`.codebook`, :mod:`.graph`, :mod:`.spans`), the pyvista dancer and
-scene (:mod:`rdkit_dance.animate`) and the notebook player's timeline. Change a colour here
-and the stick figures, the 3-D dancer and the videos change together.
+scene (:mod:`rdkit_dance.animate`), the notebook player's timeline and the studio's beat
+timeline (:mod:`rdkit_dance.studio`). Change a colour here and the stick figures, the 3-D
+dancer and the videos change together.
 
 Colours are given the way their users take them: RGB 0-255 tuples for the meshes (vtk's
 per-point colours), ``#rrggbb`` strings for matplotlib and the browser. Only the standard
@@ -13,8 +14,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
-__all__ = ["BODY", "SCENE", "SIDE", "INK", "PLAYER", "GENRE_PALETTE", "LEVEL", "LINE", "CMAP",
-           "FIGSIZE", "hex_color", "rgba", "genre_colors"]
+__all__ = ["BODY", "SCENE", "SIDE", "INK", "PLAYER", "STUDIO", "GENRE_PALETTE", "LEVEL", "LINE",
+           "CMAP", "FIGSIZE", "hex_color", "rgba", "genre_colors"]
 
 
 def hex_color(rgb: Sequence[int]) -> str:
@@ -64,6 +65,19 @@ INK = {"text": "#55606e", "joint": "#4a4a4a", "floor": "#c8c8c8", "curve": "#3a4
 PLAYER = {"ink": INK["curve"], "paper": INK["paper"], "legend": INK["text"],
           "track": INK["track"], "tick": INK["tick"], "key": INK["beat"],
           "outline": INK["outline"]}
+
+#: The studio's beat timeline and file widgets (CSS colours; the timeline's canvas too):
+#: ``text`` (beat numbers, captions), ``border`` (the timeline's frame), ``hover`` and
+#: ``selected`` (a beat's rim under the pointer, the clicked beat and its line), ``card``
+#: (a thumbnail's background), ``pinned`` and ``locked`` (the background of a pinned beat,
+#: of a locked first/last beat), ``placeholder`` (a beat without a picture, the waveform's
+#: background), ``wave`` (the waveform), ``beat`` (a beat's line on it), ``dirty`` (the
+#: shade of a span the next generation decodes again).
+STUDIO = {"text": INK["text"], "border": INK["track"], "hover": INK["tick"],
+          "selected": INK["accent"], "card": INK["paper"], "pinned": "#e8f0ff",
+          "locked": "#eee6ff",
+          "placeholder": hex_color([round(255 * c) for c in INK["placeholder"]]),
+          "wave": "#5b7fa6", "beat": "rgba(0, 0, 0, 0.55)", "dirty": "rgba(255, 170, 0, 0.25)"}
 
 #: Colours per genre, in the order of the sorted genre names (matplotlib's ``tab10``).
 GENRE_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
