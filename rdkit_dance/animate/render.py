@@ -42,7 +42,8 @@ from ..motion import Dance, MotionError, validate_joints
 from ..skeleton import NUM_JOINTS
 
 __all__ = ["check_rendering", "start_rendering_check", "rendering_available",
-           "choose_gl_window", "as_dance",
+           "choose_gl_window", "probe_render", "probe_failure", "record_probe_answer",
+           "INSTALL_HINT", "as_dance",
            "as_frame", "check_size", "check_fps", "atomic_path", "RenderThread", "gl_thread",
            "RenderingUnavailable"]
 
@@ -51,23 +52,33 @@ __all__ = ["check_rendering", "start_rendering_check", "rendering_available",
 # Headless rendering: probe once in a subprocess, because a missing EGL/OSMesa segfaults vtk.
 # ---------------------------------------------------------------------------------------------
 
-_INSTALL_HINT = ("install the system packages for headless OpenGL: on Debian/Ubuntu "
+INSTALL_HINT = ("install the system packages for headless OpenGL: on Debian/Ubuntu "
                  "`apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (EGL), or OSMesa "
                  "(`libosmesa6`), or run under an X display")
 
-# Renders a lit sphere in a fresh interpreter; prints the render-window class on success.
-_PROBE = r"""
-import sys
-import pyvista as pv
-p = pv.Plotter(off_screen=True, window_size=(32, 32))
-p.add_mesh(pv.Sphere(), color="white")
-img = p.screenshot(return_img=True)
-name = p.render_window.GetClassName()
-p.close()
-if img is None or img.std() == 0:
-    sys.exit("rendered image is blank")
-print(name)
-"""
+# Renders a lit sphere in a fresh interpreter (probe_render); prints the window class on success.
+_PROBE = "from rdkit_dance.animate.render import probe_render\nprint(probe_render())"
+
+
+def probe_render() -> str:
+    """Render a lit 32 x 32 sphere with pyvista here; the render window's vtk class name.
+
+    What the probe runs in its fresh interpreter (and what
+    :class:`~rdkit_dance.animate.worker.VideoWorker` runs first): on a machine without
+    EGL, OSMesa or X this segfaults or raises, which is why it never runs in the caller.
+    Exits (``SystemExit``) when the picture is blank.
+    """
+    import pyvista as pv
+
+    p = pv.Plotter(off_screen=True, window_size=(32, 32))
+    p.add_mesh(pv.Sphere(), color="white")
+    img = p.screenshot(return_img=True)
+    name = p.render_window.GetClassName()
+    p.close()
+    if img is None or img.std() == 0:
+        sys.exit("rendered image is blank")
+    return name
+
 
 #: What the answer depends on: the display, vtk's window class, and the variables the GL
 #: loaders read (libglvnd picks its EGL vendor library from ``__EGL_VENDOR_LIBRARY_*``; a
@@ -183,20 +194,38 @@ def _probe_result(proc: subprocess.Popen, timeout: float) -> str | None:
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.communicate()
-        return f"off-screen rendering probe hung (> {timeout:g} s); {_INSTALL_HINT}"
+        return f"off-screen rendering probe hung (> {timeout:g} s); {INSTALL_HINT}"
     if proc.returncode == 0:
         return None
-    if proc.returncode < 0:
-        how = f"crashed with signal {-proc.returncode}"
-        if -proc.returncode == 11:
+    return probe_failure(proc.returncode, stderr)
+
+
+def probe_failure(returncode: int, stderr: str | None) -> str:
+    """The message for a probe that ended with ``returncode`` (< 0: killed by a signal) and
+    printed ``stderr``: what failed, vtk's last lines, and which packages to install."""
+    if returncode < 0:
+        how = f"crashed with signal {-returncode}"
+        if -returncode == 11:
             how += " (segmentation fault: no usable EGL/OSMesa/X OpenGL)"
     else:
-        how = f"failed (exit {proc.returncode})"
+        how = f"failed (exit {returncode})"
     stderr = re.sub(r"\x1b\[[0-9;]*m", "", stderr or "")  # vtk colours its log lines
     tail = " | ".join(_VTK_LOG_PREFIX.sub("", line.strip())
                       for line in stderr.strip().splitlines()[-3:])
     return (f"off-screen rendering with pyvista/vtk is unavailable: a test render {how}"
-            f"{': ' + tail if tail else ''}. To fix, {_INSTALL_HINT}.")
+            f"{': ' + tail if tail else ''}. To fix, {INSTALL_HINT}.")
+
+
+def record_probe_answer(error: str | None) -> None:
+    """Record a probe's answer got elsewhere (a :class:`~rdkit_dance.animate.worker.VideoWorker`
+    probes in its own process) for this environment: :func:`check_rendering` then raises
+    ``error`` (or passes, when ``None``) without probing again."""
+    key = _probe_key()
+    running = _probe_running.pop(key, None)
+    if running is not None:
+        running.kill()
+        running.wait()
+    _probe_cache[key] = error
 
 
 # ---------------------------------------------------------------------------------------------

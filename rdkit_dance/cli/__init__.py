@@ -30,7 +30,7 @@ import sys
 
 from ..errors import RenderingUnavailable
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "run", "build_parser"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -82,6 +82,11 @@ def _one_line(message: str) -> str:
     return out
 
 
+#: Set by :func:`main` for a command that declares ``quick_exit`` (``demo``, ``generate``,
+#: ``render``): :func:`run` then ends the process without the interpreter's teardown.
+_quick_exit = False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``rdkit-dance`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
@@ -95,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     prog = getattr(args, "cli_prog", f"rdkit-dance {args.command}")
+    global _quick_exit
+    _quick_exit = bool(getattr(args, "quick_exit", False))
     try:
         rc = args.func(args)
     except BrokenPipeError:
@@ -115,3 +122,27 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     return int(rc or 0)
 
+
+
+
+def run() -> None:
+    """The ``rdkit-dance`` program (and ``python -m rdkit_dance.cli``): :func:`main`, then exit.
+
+    After ``demo``, ``generate`` or ``render``, every file the command made is written,
+    renamed and closed, and the rendering probe has been read; what is left is the
+    interpreter's teardown of torch's and vtk's modules, 0.7-1.0 s on 2 cores (measured:
+    ``python -c "import torch"`` spends about 1 s after its last line; docs/benchmarks.md,
+    "Seconds to the first video"). Those commands skip it: stdout and stderr are flushed and
+    the process ends with ``os._exit`` and the command's exit status. Every other command
+    (training, the studio, the course tools) exits normally, so its ``atexit`` clean-ups run.
+    ``main(argv)`` itself never exits: tests and notebooks call it in-process.
+    """
+    rc = main()
+    if _quick_exit:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed or vanished reader: nothing to flush
+                pass
+        os._exit(rc)
+    sys.exit(rc)

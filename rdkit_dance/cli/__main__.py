@@ -1,6 +1,4 @@
 """``python -m rdkit_dance.cli``: the same as the ``rdkit-dance`` command."""
-import sys
+from . import run
 
-from . import main
-
-sys.exit(main())
+run()

@@ -22,12 +22,13 @@ __all__ = ["add_commands"]
 def _export(dance: Any, npz: Path | None = None, bvh: Path | None = None,
             video: Path | None = None, gif: Path | None = None, music: Path | str | None = None,
             size: tuple[int, int] | None = None, video_fps: int = 30,
-            progress: bool = False) -> dict[str, Path]:
+            progress: bool = False, worker: Any = None) -> dict[str, Path]:
     """Write the files a command was asked for, each atomically; ``{kind: path}``.
 
     npz and BVH by the dance's own writers (:meth:`rdkit_dance.Dance.save`), MP4 (with the
     music) and GIF by :mod:`rdkit_dance.animate`, imported only when a video is asked for.
-    ``size`` is the MP4's (width, height), default ``animate.video.VIDEO_SIZE``.
+    ``size`` is the MP4's (width, height), default ``animate.video.VIDEO_SIZE``. With a
+    ``worker`` (:func:`_video_worker`) the MP4 is written by that process instead.
     """
     out = {}
     if npz:
@@ -37,12 +38,25 @@ def _export(dance: Any, npz: Path | None = None, bvh: Path | None = None,
     if video or gif:
         from ..animate import write_gif, write_mp4
         from ..animate.video import VIDEO_SIZE
-        if video:
+        if video and worker is not None:
+            out["video"] = worker.write_mp4(dance, video, music=music, size=size or VIDEO_SIZE,
+                                            fps=video_fps)
+        elif video:
             out["video"] = write_mp4(dance, video, music=music, size=size or VIDEO_SIZE,
                                      fps=video_fps, progress=progress)
         if gif:
             out["gif"] = write_gif(dance, gif, progress=progress)
     return out
+
+
+def _video_worker(progress: bool) -> Any:
+    """Start the process that will write the MP4 (:class:`rdkit_dance.animate.worker.VideoWorker`):
+    it checks this machine can render (the probe) and imports pyvista while this process loads
+    torch and makes the dance, then writes the video. ``worker.wait_ready()`` is the probe's
+    answer: :class:`~rdkit_dance.errors.RenderingUnavailable` on a machine without EGL,
+    OSMesa or X, before any file is written."""
+    from ..animate.worker import VideoWorker
+    return VideoWorker(progress=progress)
 
 
 def _rendering_starts() -> None:
@@ -62,12 +76,20 @@ def _rendering_works() -> None:
 
 
 def _cmd_generate(args: Any) -> int:
+    music = Path(args.music)   # checked by the parser (args.input_file): an existing file
+    worker = _video_worker(progress=not args.quiet) if args.video else None
+    try:
+        return _generate(args, music, worker)
+    finally:
+        if worker is not None:
+            worker.close()
+
+
+def _generate(args: Any, music: Path, worker: Any) -> int:
     from ..pipeline import generate
 
-    music = Path(args.music)   # checked by the parser (args.input_file): an existing file
-    if args.video:
-        _rendering_starts()
-        _rendering_works()
+    if worker is not None:
+        worker.wait_ready()
     out, bvh, video = prepare_outputs(args.out, args.bvh, args.video)
     pinned, genre, source = (dict(args.pin) if args.pin else None), args.genre, music
     if args.walk:
@@ -85,7 +107,8 @@ def _cmd_generate(args: Any) -> int:
     dance = generate(source, genre=genre, seed=args.seed, bundle=args.models, pinned=pinned,
                      walk_temperature=args.temperature, max_duration=args.max_duration,
                      clean_feet=not args.no_foot_lock, beat_options=beat_options_from_args(args))
-    files = _export(dance, npz=out, bvh=bvh, video=video, music=music, progress=not args.quiet)
+    files = _export(dance, npz=out, bvh=bvh, video=video, music=music, progress=not args.quiet,
+                    worker=worker)
     t = dance.meta["timings_s"]
     # Without --genre the genre is the one the walk's key motions were seen in most: it
     # depends on the seed, not on the music (docs/data.md), so say so.
@@ -98,14 +121,22 @@ def _cmd_generate(args: Any) -> int:
 
 
 def _cmd_demo(args: Any) -> int:
+    t0 = time.perf_counter()
+    # The video's process starts first: it runs the off-screen rendering probe (a sphere,
+    # 1-3 s) and imports pyvista while torch, the models and the dance are made here, then
+    # writes the MP4; on 2 cores that takes the probe and the scene's set-up off the first
+    # video's path (docs/benchmarks.md, "Seconds to the first video").
+    worker = _video_worker(progress=not args.quiet)
+    try:
+        return _demo(args, t0, worker)
+    finally:
+        worker.close()
+
+
+def _demo(args: Any, t0: float, worker: Any) -> int:
     from ..bundle import load_bundle, sample_clip
     from ..pipeline import generate
 
-    t0 = time.perf_counter()
-    # The off-screen rendering probe (a fresh interpreter that renders a sphere, 1-3 s) starts
-    # first and runs while torch, the models and the dance are made: on 2 cores it costs the
-    # first video almost nothing (docs/benchmarks.md, "The demo's first-video time").
-    _rendering_starts()
     bundle = load_bundle(args.models)
     if args.music_real:
         from ..datasets import REAL_MUSIC_CREDIT, sample_real_music_path
@@ -119,13 +150,14 @@ def _cmd_demo(args: Any) -> int:
         genre = bundle.genres[0] if len(bundle.genres) == 1 else None
     dance = generate(music, genre=genre, seed=args.seed, bundle=bundle,
                      clean_feet=not args.no_foot_lock)
-    # Its answer before any folder or file is made: without EGL/OSMesa/X this raises
+    # The probe's answer before any folder or file is made: without EGL/OSMesa/X this raises
     # RenderingUnavailable (one line, exit 2) and nothing is written.
-    _rendering_works()
+    worker.wait_ready()
     out = Path(args.out)
     npz, bvh, video = prepare_outputs(out / "demo_dance.npz", out / "demo_dance.bvh",
                                       out / "demo_dance.mp4")
-    files = _export(dance, npz=npz, bvh=bvh, video=video, music=music, progress=not args.quiet)
+    files = _export(dance, npz=npz, bvh=bvh, video=video, music=music, progress=not args.quiet,
+                    worker=worker)
     print(f"rdkit-dance demo: a {dance.duration:.1f} s {dance.genre} dance for {music.name} "
           f"({len(dance.key_frames)} beats) in {time.perf_counter() - t0:.1f} s")
     if args.music_real:
@@ -193,7 +225,7 @@ def add_commands(sub: Any) -> None:
     _models_arg(p)
     _foot_lock_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_demo)
+    p.set_defaults(func=_cmd_demo, quick_exit=True)   # cli.run: no interpreter teardown
 
     p = sub.add_parser("generate", help="make a dance for a music file",
                        description="Music (wav/mp3/ogg/flac) -> dance .npz, optionally BVH and MP4.")
@@ -220,7 +252,7 @@ def add_commands(sub: Any) -> None:
     _foot_lock_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     add_beat_options(p)
-    p.set_defaults(func=_cmd_generate)
+    p.set_defaults(func=_cmd_generate, quick_exit=True)   # cli.run: no interpreter teardown
 
     p = sub.add_parser("render", help="video/GIF/BVH of an existing dance file",
                        description="Render a dance file (.npz, .bvh, AIST++ .pkl) to MP4/GIF/BVH.")
@@ -237,5 +269,5 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--height", type=int_range(16, 8192, "pixels"), default=None,
                    help="video height in pixels (default 384)")
     p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd_render)
+    p.set_defaults(func=_cmd_render, quick_exit=True)   # cli.run: no interpreter teardown
 
