@@ -433,7 +433,7 @@ _GLVND = any(Path(d).is_dir() for d in ("/usr/share/glvnd/egl_vendor.d",
 
 @pytest.mark.slow
 @pytest.mark.skipif(not _GLVND, reason="libEGL is not libglvnd's: its vendor files do not apply")
-def test_mp4_export_without_egl_is_one_line_in_the_page(bundle, song, tmp_path, monkeypatch,
+def test_mp4_and_player_without_egl_are_one_line_in_the_page(bundle, song, tmp_path, monkeypatch,
                                                          capsys):
     pytest.importorskip("anywidget")
     pytest.importorskip("pyvista")
@@ -454,6 +454,8 @@ def test_mp4_export_without_egl_is_one_line_in_the_page(bundle, song, tmp_path, 
         assert "⚠ off-screen rendering with pyvista/vtk is unavailable" in msg, msg
         assert "apt-get install libegl1 libegl-mesa0" in msg and "internal error" not in msg
         assert "\n" not in msg and "Traceback" not in capsys.readouterr().err
+        page.buttons["generate"].click()                        # the player needs it too
+        assert "⚠ off-screen rendering" in page.message.value and page.player is None
         assert not page.buttons["export-bvh"].disabled          # the page goes on
         page.buttons["export-bvh"].click()
         assert "-dance.bvh:" in page.message.value, page.message.value

@@ -9,9 +9,11 @@ as a subprocess (Voilà serving the toolkit's widgets):
   checkout has one, else the bundled excerpt);
 - a beat in the middle is clicked, a candidate key motion picked and pinned, the rest
   re-walked with another seed: the pinned beat keeps its key motion, other beats change;
-- generate: the 3-D player appears, play moves the picture and the music;
+- generate: the 3-D player appears and gets the lessons' player checks
+  (``test_lessons.check_player``): a clean picture, scrub latency, seeking moves the music,
+  play moves the picture with the music, the audio/picture offset (figures in ``FIGURES``);
 - BVH export: the download parses with the ``bvh`` package (an independent reader), with
-  the song's length in frames at 60 fps;
+  the song's length in frames at 60 fps; MP4 export: the download is an MP4 (``ftyp``);
 - bad input: a file that is not audio, one over the upload cap and a silent song each get a
   one-line message in the page, no traceback, and the page keeps working;
 - throughout, no SEVERE console message and no traceback in the server's log; Ctrl-C stops
@@ -31,11 +33,10 @@ import time
 import wave
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from lab_ui import ROOT, free_port, screenshot, severe_console_errors
-from test_lessons import FIGURES, state
+from lab_ui import ROOT, free_port, severe_console_errors
+from test_lessons import FIGURES, check_player
 
 #: A shared CC BY recording (about 60 s), when the checkout sits beside the shared data.
 SHARED_SONG = ROOT.parent / "shared" / "data" / "real" / "music" / "Kevin_MacLeod_-_Vibe_Ace.hq.ogg"
@@ -240,18 +241,16 @@ def test_studio_upload_edit_play_export_and_bad_input(driver, studio, scratch):
     page.wait_message("press play", 300)
     figures["generate to player, s"] = round(time.time() - t, 1)
     player = lambda: page.find(".rd-studio .rdkit-dance-player", 120)  # noqa: E731
-    nb = _PlayerView(page)
-    page.wait(120).until(lambda d: (s := state(nb, player))["imgReady"]
-                         and s.get("shownFrame") is not None)
-    pic0 = screenshot(player().find_element(page.By.CSS_SELECTOR, "img.rdp-picture"))
-    player().find_element(page.By.CSS_SELECTOR, "button.rdp-play").click()
-    time.sleep(4.0)
-    mid_play = state(nb, player)
-    page.shot("player")
-    player().find_element(page.By.CSS_SELECTOR, "button.rdp-play").click()
-    pic1 = screenshot(player().find_element(page.By.CSS_SELECTOR, "img.rdp-picture"))
-    assert mid_play["audioPaused"] is False and mid_play["audioTime"] > 2.0, mid_play
-    assert np.abs(pic1.astype(int) - pic0.astype(int)).mean() > 1.0, "play did not move the picture"
+    # The lessons' player checks on the studio's player: a clean picture, scrub latency
+    # (<= 100 ms median once pre-rendered), seeking moves the music, play advances the
+    # picture with the music as its clock (audio-picture offset <= 50 ms at the 95th
+    # percentile); the limits stretch with the machine's load as they do for the lessons.
+    check_player(_PlayerView(page), player, figures)
+    if os.environ.get("RDKIT_DANCE_STUDIO_SHOTS"):    # the dance playing, for docs/studio.md
+        player().find_element(page.By.CSS_SELECTOR, "button.rdp-play").click()
+        time.sleep(2.0)
+        page.shot("player")
+        player().find_element(page.By.CSS_SELECTOR, "button.rdp-play").click()
     # Export BVH: the download parses with an independent reader, one frame per 1/60 s.
     downloads = scratch / "downloads"
     downloads.mkdir(exist_ok=True)
@@ -267,6 +266,17 @@ def test_studio_upload_edit_play_export_and_bad_input(driver, studio, scratch):
     assert abs(mocap.nframes - round(duration * 60)) <= 1, (mocap.nframes, duration)
     assert abs(mocap.frame_time - 1 / 60) < 1e-6 and len(mocap.get_joints()) >= 20
     figures["BVH frames"] = mocap.nframes
+
+    # Export MP4 (the video with the music): the download is an ISO media file.
+    t = time.time()
+    page.click(".rd-studio-export-mp4")
+    page.wait_message(r"-dance\.mp4: \d+ kB", 600)
+    mp4 = page.wait(120).until(lambda d: next(iter(downloads.glob("*.mp4")), None))
+    page.wait(60).until(lambda d: mp4.stat().st_size > 0
+                        and not list(downloads.glob("*.crdownload")))
+    figures["MP4 export to download, s"] = round(time.time() - t, 1)
+    head = mp4.read_bytes()[:12]
+    assert head[4:8] == b"ftyp", head
 
     # Bad input: one line in the page each, no traceback; the page keeps working.
     junk = scratch / "not_audio.wav"
@@ -311,7 +321,12 @@ def test_studio_upload_edit_play_export_and_bad_input(driver, studio, scratch):
 
 
 class _PlayerView:
-    """What test_lessons' ``state`` needs of a page: a driver (By and waits for the rest)."""
+    """What test_lessons' ``check_player`` needs of a page: its driver, ``By``, waits and
+    scrolling."""
 
     def __init__(self, page: Page) -> None:
         self.driver, self.By, self.wait = page.driver, page.By, page.wait
+
+    def scroll_to(self, element) -> None:
+        self.driver.execute_script("arguments[0].scrollIntoView({block: 'center'});", element)
+        time.sleep(0.3)
