@@ -71,7 +71,7 @@ def probe_render() -> str:
     import pyvista as pv
 
     p = pv.Plotter(off_screen=True, window_size=(32, 32))
-    p.add_mesh(pv.Sphere(), color="white")
+    p.add_mesh(pv.Sphere())   # pyvista's default colour: any non-blank picture will do
     img = p.screenshot(return_img=True)
     name = p.render_window.GetClassName()
     p.close()

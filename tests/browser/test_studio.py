@@ -38,14 +38,17 @@ import pytest
 from lab_ui import ROOT, free_port, severe_console_errors
 from test_lessons import FIGURES, check_player
 
-#: A shared CC BY recording (about 60 s), when the checkout sits beside the shared data.
+#: The whole CC BY recording (61.5 s), when the checkout sits beside the shared data:
+#: ``RDKIT_DANCE_STUDIO_LONG_SONG=1`` uploads it (docs/studio.md's figures). By default the
+#: test uploads the bundled 30-s excerpt of the same recording: the player check waits for
+#: every play frame to be rendered, and half the frames keep CI's browser step short.
 SHARED_SONG = ROOT.parent / "shared" / "data" / "real" / "music" / "Kevin_MacLeod_-_Vibe_Ace.hq.ogg"
 #: The upload cap the test starts the studio with (MB): the song is under it, junk over it.
 CAP_MB = 5
 
 
 def song() -> Path:
-    if SHARED_SONG.is_file():
+    if os.environ.get("RDKIT_DANCE_STUDIO_LONG_SONG") and SHARED_SONG.is_file():
         return SHARED_SONG
     from rdkit_dance.datasets import sample_real_music_path
     return sample_real_music_path()
