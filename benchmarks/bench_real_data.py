@@ -151,12 +151,77 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
                                  "min_steps": 1500}),
     "mocap+val,1500,C128": ("mocap", {"val_fraction": 0.1, "val_every": 200, "patience": 3,
                                       "min_steps": 1500, "channels": 128}),
+    # Product quantisation of the bottom level (TokenizerConfig.bottom_groups; one combined
+    # id per slot, so the interpolators and the graph see k_bottom ids as before).
+    "mocap,PQ2x32": ("mocap", {"bottom_groups": 2}),
+    "mocap,PQ2x64": ("mocap", {"bottom_groups": 2, "k_bottom": 4096}),
+    "mocap,PQ4x8": ("mocap", {"bottom_groups": 4, "k_bottom": 4096}),
+    # Residual quantisation (group_mode "residual"): each codebook codes what the ones before left.
+    "mocap,RVQ2x64": ("mocap", {"bottom_groups": 2, "k_bottom": 4096, "group_mode": "residual"}),
+    "mocap,RVQ2x32": ("mocap", {"bottom_groups": 2, "group_mode": "residual"}),
+    # Stage 2 also trains E1 (frozen after stage 1 otherwise: what E1 dropped for the top
+    # codes alone, the bottom codes cannot get back)
+    "mocap,E1 in stage 2": ("mocap", {"stage2_encoder": True}),
+    "mocap,E1 in stage 2,RVQ2x64": ("mocap", {"stage2_encoder": True, "bottom_groups": 2,
+                                              "k_bottom": 4096, "group_mode": "residual"}),
+    # Factorised codes: quantise a narrow projection (ViT-VQGAN's low-dimensional lookup)
+    "mocap,code_dim16": ("mocap", {"code_dim": 16}),
+    "mocap,code_dim16,PQ2x64": ("mocap", {"code_dim": 16, "bottom_groups": 2,
+                                          "k_bottom": 4096}),
+    # One level (the bottom codebook trains with E1; diagnostic: no top codes for the graph)
+    "mocap,1level": ("mocap", {"levels": 1}),
+    # Mirroring alone (augment_turn 0), and with small turns: more poses, the facing kept.
+    "mocap+mirror": ("mocap", {"augment": True, "augment_turn": 0.0}),
+    "mocap+mirror,turn30": ("mocap", {"augment": True, "augment_turn": 30.0}),
 }
 
 
+def no_quantiser(corpus: Path, out: Path) -> dict:
+    """The ``mocap`` tokenizer's network and recipe with both quantisers replaced by the
+    identity (a plain conv autoencoder, seed 0): the held-out error its encoders and
+    decoders reach when the codes lose nothing, the floor no codebook can go below."""
+    import torch
+    from torch import nn
+
+    from rdkit_dance.datasets import load_corpus
+    from rdkit_dance.skeleton import TOP_RATE
+    from rdkit_dance.train import fit, tokenizer_stages, validation_mpjpe
+    from rdkit_dance.vqvae import TokenizerConfig
+
+    class Identity(nn.Module):
+        frozen = False
+
+        def forward(self, z):
+            return z, torch.zeros(z.shape[:-1], dtype=torch.long), torch.zeros(())
+
+    cfg = TokenizerConfig.preset("mocap")
+    c = load_corpus(corpus)
+    model, stages = tokenizer_stages(cfg, c.train, 0)
+    model.vq_top, model.vq_bottom = Identity(), Identity()
+    res = fit(model, stages, out, kind="autoencoder", config=cfg, seed=0, resume=False,
+              progress=False)
+    model.eval()
+
+    def mpjpe_cm(clips) -> float:  # validation_mpjpe: the loss's own root-relative MPJPE
+        segments = []
+        for clip in clips:
+            rel, vel, _ = clip.load_dance(fps=cfg.fps).root_relative()
+            n = len(rel) // TOP_RATE * TOP_RATE
+            segments.append((torch.as_tensor(rel[:n].reshape(n, -1), dtype=torch.float32),
+                             torch.as_tensor(vel[:n], dtype=torch.float32)))
+        with torch.no_grad():
+            return 100 * validation_mpjpe(model, segments, "bottom")
+
+    return {"mpjpe_cm": mpjpe_cm(c.test), "train_mpjpe_cm": mpjpe_cm(c.train),
+            "groups_cm": {}, "steps": res.step, "seconds": round(res.seconds, 1)}
+
+
 def ablation(name: str, corpus: Path, out: Path) -> dict:
-    """One row of the tokenizer ablation: held-out and training-clip MPJPE, by group."""
+    """One row of the tokenizer ablation: held-out and training-clip MPJPE, by group
+    (``no-quantiser``: :func:`no_quantiser`)."""
     from rdkit_dance.train import train_tokenizer
+    if name == "no-quantiser":
+        return no_quantiser(corpus, out)
     preset, kw = ABLATIONS[name]
     load0 = os.getloadavg()[0]
     m = train_tokenizer(corpus, out, preset=preset, seed=0, progress=False, resume=False, **kw)
@@ -265,8 +330,8 @@ def main() -> None:
                    help="also write the salsa:mocap bundle, made small, to DIR "
                         "(data/samples/bundle_salsa)")
     p.add_argument("--ablation", nargs="+", default=None, metavar="NAME",
-                   help=f"train these tokenizer variants instead ({', '.join(ABLATIONS)}) on "
-                        "the corpora of --runs")
+                   help=f"train these tokenizer variants instead ({', '.join(ABLATIONS)}, "
+                        "no-quantiser) on the corpora of --runs")
     args = p.parse_args()
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     out = args.out or Path(tempfile.mkdtemp(prefix="bench_real_data_"))

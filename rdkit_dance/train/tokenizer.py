@@ -66,6 +66,10 @@ class MotionWindows:
         with probability 1/2 (the same dance facing another way, or danced with the other
         foot): what makes a small corpus of real motion capture go further
         (``TokenizerConfig.augment``, docs/real-data.md). Off: batches are exactly as before.
+    augment_turn : float
+        With ``augment``, the turns are drawn uniformly within +-``augment_turn / 2``
+        degrees; 360 (the default, batches as before this option) any angle, 0 none (the
+        windows are only mirrored).
     val_fraction : float
         The last ``val_fraction`` of every clip (whole top codes, 16 frames; only where the
         rest still holds a window) is kept out of the windows and given by
@@ -80,7 +84,8 @@ class MotionWindows:
     """
 
     def __init__(self, clips: Sequence[Any], window: int, batch_size: int, seed: int,
-                 fps: int, augment: bool = False, val_fraction: float = 0.0) -> None:
+                 fps: int, augment: bool = False, val_fraction: float = 0.0,
+                 augment_turn: float = 360.0) -> None:
         import torch
         self.rel, self.vel = [], []
         self.val_rel, self.val_vel = [], []
@@ -103,6 +108,7 @@ class MotionWindows:
                               f"length); use longer clips or a preset with a shorter window")
         self.window, self.batch_size, self.seed = window, batch_size, seed
         self.augment = bool(augment)
+        self.augment_turn = float(augment_turn)
         starts = np.array([len(r) - window + 1 for r in self.rel], dtype=np.float64)
         self.p = starts / starts.sum()
         self.n_starts = starts.astype(np.int64)
@@ -136,8 +142,10 @@ class MotionWindows:
             rel = torch.stack([self.rel[c][s:s + w] for c, s in zip(clip, start)])
             vel = torch.stack([self.vel[c][s:s + w] for c, s in zip(clip, start)])
             if self.augment:  # drawn after the windows: without it, batches are unchanged
-                rel, vel = _turn_and_mirror(rel, vel, rng.uniform(0, 2 * np.pi, len(clip)),
-                                            rng.random(len(clip)) < 0.5)
+                angle = rng.uniform(0, 2 * np.pi, len(clip))
+                if self.augment_turn < 360.0:  # the same draw, mapped into +-turn/2
+                    angle = (angle / (2 * np.pi) - 0.5) * np.radians(self.augment_turn)
+                rel, vel = _turn_and_mirror(rel, vel, angle, rng.random(len(clip)) < 0.5)
             return {"rel": rel, "vel": vel}
         return batch
 
@@ -246,7 +254,8 @@ def tokenizer_stages(config: Any, clips: Sequence[Any], seed: int = 0) -> tuple[
     cfg = config
     data = MotionWindows(clips, cfg.window, cfg.batch_size, seed, cfg.fps,
                          augment=getattr(cfg, "augment", False),
-                         val_fraction=getattr(cfg, "val_fraction", 0.0))
+                         val_fraction=getattr(cfg, "val_fraction", 0.0),
+                         augment_turn=getattr(cfg, "augment_turn", 360.0))
     torch.manual_seed(seed)
     model = MotionVQVAE(cfg)
     model.set_statistics(*data.frames())

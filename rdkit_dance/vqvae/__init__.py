@@ -2,7 +2,9 @@
 
 =======================  ===================================================================
 ``vqvae/config.py``      :class:`TokenizerConfig` and its :data:`PRESETS` (``tiny``, ``paper``)
-``vqvae/quantize.py``    :class:`Quantizer` (eq. 1, EMA, dead-code restarts), :func:`code_usage`
+``vqvae/quantize.py``    :class:`Quantizer` (eq. 1, EMA, dead-code restarts),
+                         :class:`ProductQuantizer`, :class:`ResidualQuantizer` (G codebooks,
+                         one id), :func:`code_usage`
 ``vqvae/network.py``     the conv encoders E1, E2, decoders D, D_v, the loss (eq. 2-3),
                          :class:`MotionVQVAE`
 ``vqvae/tokenizer.py``   :class:`Tokenizer`: encode, features, decode, chunked decode,
@@ -19,9 +21,11 @@ from __future__ import annotations
 from ..skeleton import BOTTOM_RATE, CODE_RATIO, TOP_RATE
 from .config import PRESETS, TokenizerConfig
 from .network import MotionVQVAE, reconstruction_loss
-from .quantize import Quantizer, code_usage
+from .quantize import (ProductQuantizer, Quantizer, ResidualQuantizer, code_usage,
+                       make_quantizer)
 from .tokenizer import CHECKPOINT_FILE, CHECKPOINT_KIND, Tokenizer
 
-__all__ = ["TokenizerConfig", "PRESETS", "Quantizer", "MotionVQVAE", "Tokenizer", "code_usage",
+__all__ = ["TokenizerConfig", "PRESETS", "Quantizer", "ProductQuantizer", "ResidualQuantizer",
+           "make_quantizer", "MotionVQVAE", "Tokenizer", "code_usage",
            "reconstruction_loss", "TOP_RATE", "BOTTOM_RATE", "CODE_RATIO", "CHECKPOINT_KIND",
            "CHECKPOINT_FILE"]

@@ -17,7 +17,23 @@ from typing import Any
 from ..presets import pick_preset
 from ..skeleton import FPS, NUM_JOINTS, TOP_RATE
 
-__all__ = ["TokenizerConfig", "PRESETS"]
+__all__ = ["TokenizerConfig", "PRESETS", "group_codes"]
+
+
+def group_codes(num_codes: int, groups: int) -> int:
+    """K_g with ``K_g ** groups == num_codes``.
+
+    Raises
+    ------
+    ValueError
+        No such integer.
+    """
+    k = max(1, round(num_codes ** (1.0 / groups)))
+    for cand in (k - 1, k, k + 1):
+        if cand >= 1 and cand ** groups == num_codes:
+            return cand
+    raise ValueError(f"{num_codes} codes cannot be split into {groups} equal codebooks: it is "
+                     f"not a {groups}-th power (e.g. {k ** groups})")
 
 
 @dataclass(frozen=True)
@@ -33,8 +49,15 @@ class TokenizerConfig:
     channels: int = 64            # C, per-level feature width (paper: 512)
     code_dim: int = 0             # width of the codes; 0 = C (paper). Smaller = factorised codes
     k_top: int = 64               # top codebook size (paper: 256)
-    k_bottom: int = 512           # bottom codebook size (paper: 512)
+    k_bottom: int = 512           # bottom codebook size (paper: 512): the number of bottom ids
+    bottom_groups: int = 1        # G > 1: product quantisation, G codebooks of k_bottom^(1/G)
+                                  # codes on C/G channels each, one combined id (quantize.py)
+    top_groups: int = 1           # the same for the top level
+    group_mode: str = "product"    # how the groups combine: 'product' (channel slices) or
+                                  # 'residual' (each quantises the remainder)
     levels: int = 2               # 2 = VQ-VAE-2; 1 = single-level VQ-VAE ablation (Table 2)
+    stage2_encoder: bool = False  # stage 2 also trains E1 (the top codes follow it); False:
+                                  # E1 frozen after stage 1 (the paper's two stages)
     depth: int = 1                # residual blocks after every ×2 resampling
     num_joints: int = NUM_JOINTS
     fps: int = FPS
@@ -57,6 +80,8 @@ class TokenizerConfig:
     steps_bottom: int = 1600      # steps_top + steps_bottom steps (the same budget)
     grad_clip: float = 1.0
     augment: bool = False         # random turns about y + left/right mirroring of windows
+    augment_turn: float = 360.0   # turns drawn within +-augment_turn/2 degrees (360: any);
+                                  # 0 with augment: mirroring alone
     # work that scales with the corpus, and early stopping (the mocap preset; docs/tokenizer.md)
     epochs: float = 0.0           # > 0: steps = epochs x training frames / (batch x window),
     min_steps: int = 0            # at least this, at most steps_top + steps_bottom (the ratio
@@ -76,11 +101,25 @@ class TokenizerConfig:
         for f in ("channels", "k_top", "k_bottom", "batch_size", "num_joints"):
             if getattr(self, f) < 1:
                 raise ValueError(f"{f} must be positive, got {getattr(self, f)}")
+        if self.group_mode not in ("product", "residual"):
+            raise ValueError(f"group_mode must be 'product' or 'residual', got {self.group_mode!r}")
+        cd = self.code_dim or self.channels
+        for level in ("top", "bottom"):
+            g, k = getattr(self, f"{level}_groups"), getattr(self, f"k_{level}")
+            if g < 1 or (self.group_mode == "product" and cd % g):
+                raise ValueError(f"{level}_groups must be a positive divisor of the code width "
+                                 f"{cd}, got {g}")
+            try:
+                group_codes(k, g)
+            except ValueError as exc:
+                raise ValueError(f"k_{level} = {k} with {level}_groups = {g}: {exc}") from None
         if not 0.0 <= self.val_fraction < 0.5:
             raise ValueError(f"val_fraction must be in [0, 0.5), got {self.val_fraction}")
         for f in ("epochs", "min_steps", "patience"):
             if getattr(self, f) < 0:
                 raise ValueError(f"{f} must be 0 or more, got {getattr(self, f)}")
+        if not 0.0 <= self.augment_turn <= 360.0:
+            raise ValueError(f"augment_turn must be in [0, 360] degrees, got {self.augment_turn}")
         if self.val_every < 1:
             raise ValueError(f"val_every must be positive, got {self.val_every}")
 

@@ -40,7 +40,7 @@ from torch import nn
 
 from ..skeleton import BOTTOM_RATE, CODE_RATIO
 from .config import TokenizerConfig
-from .quantize import Quantizer, code_usage
+from .quantize import code_usage, make_quantizer
 
 __all__ = ["MotionVQVAE", "reconstruction_loss"]
 
@@ -158,12 +158,13 @@ class MotionVQVAE(nn.Module):
         if cfg.levels == 2:
             self.enc_top = _encoder(c, c, _TOP_HALVINGS, cfg.depth)          # E2
             self.pre_top = nn.Conv1d(c, cd, 1)
-            self.vq_top = Quantizer(cfg.k_top, cd, **vq)
+            self.vq_top = make_quantizer(cfg.k_top, cd, cfg.top_groups, cfg.group_mode, **vq)
         # Bottom pre-quantisation conv: E1 is frozen in stage 2, so the bottom codebook gets
         # a small trainable layer that chooses what of e_bottom to quantise.
         self.pre_bottom = nn.Sequential(nn.Conv1d(c, c, 3, padding=1), *_res_stack(c, 1),
                                         nn.Conv1d(c, cd, 1))
-        self.vq_bottom = Quantizer(cfg.k_bottom, cd, **vq)
+        self.vq_bottom = make_quantizer(cfg.k_bottom, cd, cfg.bottom_groups, cfg.group_mode,
+                                        **vq)
         c_q = 2 * cd if cfg.levels == 2 else cd
         self.dec_motion = _decoder(c_q, c, d, _BOTTOM_HALVINGS, cfg.depth)  # D
         self.dec_vel = _decoder(c_q, c, 3, _BOTTOM_HALVINGS, cfg.depth)     # D_v
@@ -277,8 +278,8 @@ class MotionVQVAE(nn.Module):
     # -- training ----------------------------------------------------------------------------
     def set_stage(self, stage: str) -> None:
         """Choose what trains: ``'top'`` (E1, E2, top codebook, and the decoders fed the
-        top codes alone) or ``'bottom'`` (bottom codebook and the decoders; with one level
-        also E1)."""
+        top codes alone) or ``'bottom'`` (bottom codebook and the decoders; with one level,
+        or with ``config.stage2_encoder``, also E1)."""
         if stage not in ("top", "bottom"):
             raise ValueError(f"stage must be 'top' or 'bottom', got {stage!r}")
         two = self.config.levels == 2
@@ -289,7 +290,9 @@ class MotionVQVAE(nn.Module):
         for p in self.parameters():
             p.requires_grad_(False)
         bottom_parts = [self.pre_bottom, self.vq_bottom, self.dec_motion, self.dec_vel]
-        train = top_parts if stage == "top" else bottom_parts + ([] if two else [self.enc_bottom])
+        if not two or self.config.stage2_encoder:
+            bottom_parts.append(self.enc_bottom)
+        train = top_parts if stage == "top" else bottom_parts
         for mod in train:
             for p in mod.parameters():
                 p.requires_grad_(True)
@@ -315,7 +318,11 @@ class MotionVQVAE(nn.Module):
             m_hat, v_hat = self._decode_q(q_t, None)
             k = cfg.k_top
         else:
-            if cfg.levels == 2:
+            if cfg.levels == 2 and cfg.stage2_encoder:
+                e_b = self.enc_bottom(m.transpose(1, 2))    # E1 trains on the bottom loss
+                with torch.no_grad():  # E2 and the top codebook stay frozen
+                    q_t, _, _ = self._quantise_top(self.enc_top(e_b.detach()))
+            elif cfg.levels == 2:
                 with torch.no_grad():  # the top part is frozen in stage 2
                     e_b, e_t = self._features(m)
                     q_t, _, _ = self._quantise_top(e_t)

@@ -5,20 +5,29 @@ its nearest code (squared Euclidean distance, eq. 1) with straight-through gradi
 the paper, and on by default because codebook collapse is the usual way a VQ-VAE fails: EMA
 codebook updates (van den Oord et al. 2017, appendix; Razavi et al. 2019) and restarting
 dead codes from encoder outputs (Dhariwal et al. 2020, Jukebox). Under ``torch.distributed``
-every rank keeps the same codebook. :func:`code_usage` measures how much of a codebook is used.
+every rank keeps the same codebook. :class:`ProductQuantizer` splits the vector into groups,
+each with its own :class:`Quantizer`, and names the combination of their codes by one integer
+(product quantisation, Jégou et al. 2011): K_g^G codes from G small codebooks.
+:class:`ResidualQuantizer` names the same way G codebooks that each quantise what the ones
+before left (residual VQ, as SoundStream's).
+:func:`code_usage` measures how much of a codebook is used.
 
 Not here: what is quantised (the encoders, :mod:`rdkit_dance.vqvae.network`).
 """
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["Quantizer", "code_usage"]
+from .config import group_codes
+
+__all__ = ["Quantizer", "ProductQuantizer", "ResidualQuantizer", "make_quantizer",
+           "code_usage"]
 
 
 def _dist():
@@ -173,6 +182,209 @@ class Quantizer(nn.Module):
                     self.ema_sum[dead] = rows
                     self.ema_count[dead] = 1.0
                 self._broadcast()
+
+
+class ProductQuantizer(nn.Module):
+    """Product quantiser: ``G`` groups of channels, one :class:`Quantizer` each, one id.
+
+    The vector (C,) is cut into ``groups`` consecutive slices of C / G channels; slice g is
+    replaced by the nearest of its own ``codes_per_group`` codes (EMA, dead-code restarts, as
+    :class:`Quantizer`). The codes ``b_1 .. b_G`` are named by one integer, the first group
+    most significant::
+
+        id = b_1 K_g^(G-1) + b_2 K_g^(G-2) + ... + b_G          (0 <= id < K_g^G)
+
+    and the code vector of ``id`` is the concatenation of the group vectors. Because the
+    squared distance to a concatenated vector is the sum of the groups' distances, the
+    nearest of the K_g^G concatenated codes is the combination of each group's nearest: this
+    is eq. 1 over the :attr:`codebook` of all K_g^G vectors, at the cost of G searches over
+    K_g codes. Everything downstream sees one codebook of ``num_codes = K_g^G`` codes; what
+    it gains over one free codebook of as many codes is that a new combination of familiar
+    parts (a held-out pose whose arms and legs were each seen, but never together) has a
+    code of its own (docs/tokenizer.md, "Product quantisation").
+
+    Parameters
+    ----------
+    codes_per_group : int
+        K_g, the size of each group's codebook.
+    dim : int
+        Code width C, a multiple of ``groups``.
+    groups : int
+        G, at least 1.
+    **kwargs
+        The :class:`Quantizer` options (``omega``, ``ema``, ``decay``, ``restart``,
+        ``threshold``, ``eps``), the same for every group.
+    """
+
+    def __init__(self, codes_per_group: int, dim: int, groups: int, **kwargs: Any) -> None:
+        super().__init__()
+        if groups < 1 or dim % groups:
+            raise ValueError(f"groups must be a positive divisor of the code width {dim}, "
+                             f"got {groups}")
+        self.groups, self.codes_per_group, self.dim = groups, codes_per_group, dim
+        self.num_codes = codes_per_group ** groups
+        self.quantizers = nn.ModuleList(Quantizer(codes_per_group, dim // groups, **kwargs)
+                                        for _ in range(groups))
+        # place value of each group's code in the combined id, first group most significant
+        self.register_buffer("radix", codes_per_group ** torch.arange(groups - 1, -1, -1),
+                             persistent=False)
+
+    @property
+    def frozen(self) -> bool:
+        """True when no group updates its codebook (set it to freeze or thaw them all)."""
+        return all(q.frozen for q in self.quantizers)
+
+    @frozen.setter
+    def frozen(self, value: bool) -> None:
+        for q in self.quantizers:
+            q.frozen = value
+
+    def split(self, indices: torch.Tensor) -> torch.Tensor:
+        """Combined ids (...) -> each group's code (..., G)."""
+        return torch.div(indices[..., None], self.radix, rounding_mode="floor") \
+            % self.codes_per_group
+
+    def combine(self, parts: torch.Tensor) -> torch.Tensor:
+        """Each group's code (..., G) -> combined ids (...)."""
+        return (parts * self.radix).sum(-1)
+
+    @property
+    def codebook(self) -> torch.Tensor:
+        """All K_g^G code vectors (K_g^G, C), row ``id`` the concatenation of its groups'."""
+        return self.lookup(torch.arange(self.num_codes, device=self.radix.device))
+
+    def distances(self, flat: torch.Tensor) -> torch.Tensor:
+        """Squared Euclidean distances (N, K_g^G) to every concatenated code: the sum of the
+        groups' distances (the whole table; :meth:`forward` never builds it)."""
+        d = 0
+        for g, q in enumerate(self.quantizers):
+            dg = q.distances(flat[:, g * q.dim:(g + 1) * q.dim])            # (N, K_g)
+            shape = [len(flat)] + [1] * self.groups
+            shape[1 + g] = self.codes_per_group
+            d = d + dg.view(shape)
+        return d.reshape(len(flat), self.num_codes)
+
+    def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Quantise vectors group by group (as :meth:`Quantizer.forward`).
+
+        Parameters
+        ----------
+        z : torch.Tensor [shape=(..., C)]
+
+        Returns
+        -------
+        quantized : torch.Tensor [shape=(..., C)]
+            The concatenated nearest group codes, straight-through gradients to ``z``.
+        indices : torch.Tensor [shape=(...)], int64
+            Combined ids in ``0 .. K_g^G - 1``.
+        commit_loss : torch.Tensor, scalar
+            The mean of the groups' losses: with equal group widths, the same
+            ω·||z − sg[q]||² per channel as one quantiser over all C channels.
+        """
+        qs, idxs, losses = [], [], []
+        for g, q in enumerate(self.quantizers):
+            qg, ig, lg = q(z[..., g * q.dim:(g + 1) * q.dim])
+            qs.append(qg)
+            idxs.append(ig)
+            losses.append(lg)
+        return (torch.cat(qs, -1), self.combine(torch.stack(idxs, -1)),
+                torch.stack(losses).mean())
+
+    def lookup(self, indices: torch.Tensor) -> torch.Tensor:
+        """Code vectors of combined ids: (...) -> (..., C)."""
+        parts = self.split(indices)
+        return torch.cat([q.lookup(parts[..., g]) for g, q in enumerate(self.quantizers)], -1)
+
+
+class ResidualQuantizer(ProductQuantizer):
+    """Residual quantiser: G codebooks of K_g codes, each on the whole vector's remainder.
+
+    Codebook 1 quantises z, codebook 2 what is left (z − q_1), and so on; the code vector is
+    the sum q_1 + ... + q_G and the id names the codes as :class:`ProductQuantizer`'s does
+    (``id = b_1 K_g^(G-1) + ... + b_G``). Each stage is a :class:`Quantizer` (EMA, dead-code
+    restarts on the remainders it sees). The codes are chosen greedily, stage by stage, so
+    unlike the product quantiser's they need not be the nearest of the K_g^G sums in
+    :attr:`codebook`; the remainder is smaller after every stage.
+
+    Parameters
+    ----------
+    codes_per_group : int
+        K_g, the size of each stage's codebook.
+    dim : int
+        Code width C (every stage has it).
+    groups : int
+        G, the number of stages, at least 1.
+    **kwargs
+        The :class:`Quantizer` options, the same for every stage.
+    """
+
+    def __init__(self, codes_per_group: int, dim: int, groups: int, **kwargs: Any) -> None:
+        nn.Module.__init__(self)
+        if groups < 1:
+            raise ValueError(f"groups must be at least 1, got {groups}")
+        self.groups, self.codes_per_group, self.dim = groups, codes_per_group, dim
+        self.num_codes = codes_per_group ** groups
+        self.quantizers = nn.ModuleList(Quantizer(codes_per_group, dim, **kwargs)
+                                        for _ in range(groups))
+        self.register_buffer("radix", codes_per_group ** torch.arange(groups - 1, -1, -1),
+                             persistent=False)
+
+    def distances(self, flat: torch.Tensor) -> torch.Tensor:
+        """Squared Euclidean distances (N, K_g^G) to every summed code (the whole table)."""
+        cb = self.codebook
+        return (flat.pow(2).sum(1, keepdim=True) - 2.0 * flat @ cb.t()
+                + cb.pow(2).sum(1)[None, :])
+
+    def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Quantise vectors stage by stage.
+
+        Returns
+        -------
+        quantized : torch.Tensor [shape=(..., C)]
+            q_1 + ... + q_G, straight-through gradients to ``z``.
+        indices : torch.Tensor [shape=(...)], int64
+            Combined ids in ``0 .. K_g^G - 1``.
+        commit_loss : torch.Tensor, scalar
+            The mean of the stages' losses (stage g pulls z towards q_1 + ... + q_g).
+        """
+        rest, total = z, torch.zeros_like(z)
+        idxs, losses = [], []
+        for q in self.quantizers:
+            qg, ig, lg = q(rest)
+            code = qg.detach()          # the stage's code vector (its value, no gradient)
+            total = total + code
+            rest = rest - code
+            idxs.append(ig)
+            losses.append(lg)
+        quantized = z + (total - z).detach()
+        return quantized, self.combine(torch.stack(idxs, -1)), torch.stack(losses).mean()
+
+    def lookup(self, indices: torch.Tensor) -> torch.Tensor:
+        """Code vectors of combined ids (the sums of their stages' codes): (...) -> (..., C)."""
+        parts = self.split(indices)
+        return sum(q.lookup(parts[..., g]) for g, q in enumerate(self.quantizers))
+
+
+def make_quantizer(num_codes: int, dim: int, groups: int = 1, mode: str = "product",
+                   **kwargs: Any) -> Quantizer | ProductQuantizer:
+    """The quantiser of one level: a :class:`Quantizer` of ``num_codes`` codes for
+    ``groups == 1`` (exactly as before groups existed: same parameters, same random draws),
+    else ``groups`` codebooks of ``num_codes ** (1 / groups)`` codes (``num_codes`` must be
+    that power) combined as ``mode`` says: ``'product'`` (:class:`ProductQuantizer`, each
+    on its slice of the channels) or ``'residual'`` (:class:`ResidualQuantizer`).
+
+    Raises
+    ------
+    ValueError
+        ``num_codes`` is not a ``groups``-th power, ``groups`` does not divide ``dim`` (product)
+        or an unknown ``mode``.
+    """
+    if mode not in ("product", "residual"):
+        raise ValueError(f"mode must be 'product' or 'residual', got {mode!r}")
+    if groups == 1:
+        return Quantizer(num_codes, dim, **kwargs)
+    cls = ProductQuantizer if mode == "product" else ResidualQuantizer
+    return cls(group_codes(num_codes, groups), dim, groups, **kwargs)
 
 
 def code_usage(indices: np.ndarray | torch.Tensor, num_codes: int) -> dict[str, float]:
