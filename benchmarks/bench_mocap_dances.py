@@ -145,10 +145,10 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
     stages: dict[str, list] = {}
     codes_of: dict[str, list] = {}
 
-    def add(name, joints, bottom=None):
+    def add(name, joints, top=None, bottom=None):
         stages.setdefault(name, []).append(np.asarray(joints, np.float64))
         if bottom is not None:
-            codes_of.setdefault(name, []).append(bottom)
+            codes_of.setdefault(name, []).append((top, bottom))
 
     def decoded(top, bottom, n):
         return feet_on_floor(tok.decode_chunked(top, bottom, np.zeros(3), n))
@@ -158,29 +158,30 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
         add("data", joints)
         top, bottom = tok.encode(joints)
         raw = decoded(top, bottom, n)
-        add("tokenizer", raw, bottom)
+        add("tokenizer", raw, top, bottom)
         add("tokenizer+finish", finish_joints(raw))
         frames = key_frames_for_codes(beats, n)
         km = [(int(top[f // 16]), int(bottom[f // 4])) for f in frames]
         ct, cb = copy_key_codes(frames, km, n)
         raw = decoded(ct, cb, n)
-        add("copy_keys", raw, cb)
+        add("copy_keys", raw, ct, cb)
         add("copy_keys+finish", finish_joints(raw))
+        t = used["interp_temperature"]
         for s in seeds:
-            t = used["interp_temperature"]
-            it, ib = interpolate_dance(bundle.top_model, bundle.bottom_model, frames, km, n,
-                                       style=style, temperature=t, top_k=used["interp_top_k"],
-                                       seed=s if t > 0 else None,
-                                       repeat_penalty=used["repeat_penalty"],
-                                       **{arg: used[k] for k, arg in EXTRA_DECODING.items()
-                                          if k in used})
-            raw = decoded(it, ib, n)
-            add("interpolated", raw, ib)
-            add("interpolated+finish", finish_joints(raw))
+            if t > 0 or s == seeds[0]:     # greedy: the same codes for every seed
+                it, ib = interpolate_dance(bundle.top_model, bundle.bottom_model, frames, km, n,
+                                           style=style, temperature=t,
+                                           top_k=used["interp_top_k"], seed=s if t > 0 else None,
+                                           repeat_penalty=used["repeat_penalty"],
+                                           **{arg: used[k] for k, arg in EXTRA_DECODING.items()
+                                              if k in used})
+                raw = decoded(it, ib, n)
+                add("interpolated", raw, it, ib)
+                add("interpolated+finish", finish_joints(raw))
             music = music_on_beats(beats, n)
             d = generate(music, seed=s, bundle=bundle, generation=gen_opts, rigid=False,
                          clean_feet=False, **kwargs)
-            add("generated", d.joints, d.bottom_codes)
+            add("generated", d.joints, d.top_codes, d.bottom_codes)
             add("generated+finish", finish_joints(d.joints))
     kw = lambda js: np.stack([kinetic_features(w) for j in js for w in windows(j)])  # noqa: E731
     k_test = kw(stages["data"])
@@ -195,7 +196,9 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
                                               k_real) / diversity(k_real, k_real), 3)
         row["FID_k_windows"] = round(fid(kw(js), k_test), 1)
         if name in codes_of:
-            row["bottom_holds"] = round(float(np.mean([holds(b) for b in codes_of[name]])), 3)
+            for i, level in enumerate(("top", "bottom")):
+                row[f"{level}_holds"] = round(float(np.mean([holds(c[i])
+                                                             for c in codes_of[name]])), 3)
         out[name] = row
     out["data_speeds_mps"] = {k: round(float(v), 3) for k, v in ref.items()}
     return out
@@ -298,6 +301,9 @@ def main(argv=None) -> dict:
                                         used["neighbour_weight"])),
     }
     res["FID_k_ratio"] = res["FID_k_windows"] / res["FID_k_windows_real_train"]
+    for k in ("world", "root_xz"):     # how fast the dances move against the dancers
+        res[f"{k}_speed_ratio"] = (np.mean([motion_speeds(g)[k] for g in gen])
+                                   / np.mean([motion_speeds(j)[k] for j in real_test]))
     res["contact_speed_ratio"] = res["contact_speed_generated"] / res["contact_speed_real_test"]
     if a.stages:
         res["stages"] = stage_speeds(bundle, test, gen_opts, a.seeds, kwargs)

@@ -214,6 +214,10 @@ GENERATION_PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     # Greedy decoding holds a code after each key motion about twice as long as dancers do
     # (salsa: 2.8 bottom codes against 1.2), which puts the motion beat 1-2 frames after the
-    # beat; a penalty of 0.5 on holding brings it to the data's timing.
-    "mocap": {"repeat_penalty": 0.5},
+    # beat; a penalty of 0.5 on holding brings it to the data's timing. It still holds 57 % of
+    # the bottom codes (the data: 30 %): a code held twice must change (max_hold 2) takes that
+    # to 38 %, the spans' speed from 0.74 to 0.78 of the dancers' and FID_k over 10-s windows
+    # from 191-204 to 183-184 (salsa development split, seeds 0-9 and 10-19; docs/graph.md,
+    # "Walks on real dance").
+    "mocap": {"repeat_penalty": 0.5, "max_hold": 2},
 }
