@@ -4,12 +4,15 @@ docs/motion-cleanup.md).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_mocap_dances.py --corpus CORPUS --models BUNDLE
         [--seeds 0] [--set walk_temperature=1.5 interp_temperature=0.7 ...] [--json FILE]
+        [--music DIR] [--stages]
     OMP_NUM_THREADS=1 python benchmarks/bench_mocap_dances.py --corpus CORPUS --assemble OUT \
         --tokenizer TOK_DIR --interpolator INTERP_DIR --preset mocap   # a bundle from parts
 
 The corpus's test clips are the "tracks": each gets one dance per seed, generated on that
 clip's own beats (its manifest or music beats, else its motion's own: what training used),
-as long as the clip. Figures (the issue's targets):
+as long as the clip, or with ``--music DIR`` to the k-th recording of DIR (sorted, cut to the
+clip's length; docs/real-data.md's table does the same). ``--stages`` also measures the speed
+at every stage from the data to a dance (:func:`stage_speeds`). Figures (the issue's targets):
 
 * ``Dist_k`` of the generated dances and of the real test dances (Bailando's diversity over
   kinetic features normalised by the real test dances; rdkit_dance.metrics.evaluate) and their
@@ -113,6 +116,18 @@ def motion_speeds(joints: np.ndarray, fps: float = 60.0) -> dict:
     return {"root_xz": float(np.linalg.norm(d[:, 0, [0, 2]], axis=-1).mean()),
             "relative": float(np.linalg.norm(rel[:, 1:], axis=-1).mean()),
             "world": float(np.linalg.norm(d, axis=-1).mean())}
+
+
+def per_seed_diversity(gen: list, real_test: list, n_seeds: int) -> dict:
+    """Dist_k ratio of each seed's dances alone (``gen`` is track-major, seed-minor), as the
+    issue checks it: one dance per track, one seed. Mean and minimum over the seeds."""
+    from rdkit_dance.metrics import diversity, kinetic_features
+    kg = np.stack([kinetic_features(j) for j in real_test])
+    ref = diversity(kg, kg)
+    kp = np.stack([kinetic_features(g) for g in gen])
+    r = [diversity(kp[s::n_seeds], kg) / ref for s in range(n_seeds)]
+    return {"Dist_k_ratio_one_seed_mean": float(np.mean(r)),
+            "Dist_k_ratio_one_seed_min": float(np.min(r))}
 
 
 def holds(codes: np.ndarray) -> float:
@@ -221,6 +236,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--set", nargs="*", default=[], metavar="OPTION=VALUE")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--music", type=Path,
+                    help="dance test clip k to the k-th recording of this folder (sorted, cut "
+                         "to the clip's length) instead of on the clip's own beats")
     ap.add_argument("--stages", action="store_true",
                     help="also measure the speed at every stage from the data to a dance "
                          "(stage_speeds)")
@@ -259,13 +277,18 @@ def main(argv=None) -> dict:
     test, train = real(corpus.test), real(corpus.train)
     gen, gen_beats, walks, t0 = [], [], [], time.perf_counter()
     key_offsets = []
-    for c, joints, beats in test:
+    songs = sorted(p for p in a.music.iterdir() if p.suffix in (".ogg", ".wav", ".mp3",
+                                                                  ".flac")) if a.music else []
+    for k, (c, joints, beats) in enumerate(test):
         for s in a.seeds:
-            d = generate(music_on_beats(beats, len(joints)), seed=s, bundle=bundle,
-                         generation=gen_opts, **kwargs)
+            # On the take's own beats, or (--music) to a recording cut to the take's length,
+            # as docs/real-data.md's table and the issue's check dance them.
+            music = songs[k % len(songs)] if songs else music_on_beats(beats, len(joints))
+            d = generate(music, seed=s, bundle=bundle, generation=gen_opts,
+                         max_duration=len(joints) / 60.0 if songs else None, **kwargs)
             g, key_frames, nodes = d.joints, d.key_frames, [tuple(n) for _, n, _ in d.meta["walk"]]
             gen.append(g)
-            gen_beats.append(beats)
+            gen_beats.append(np.asarray(d.beat_frames) if songs else beats)
             walks.append(len(set(map(tuple, nodes))))
             mb = motion_beats(g)
             for f in key_frames:
@@ -283,6 +306,9 @@ def main(argv=None) -> dict:
         "generate_seconds": round(seconds, 1),
         "Dist_k": ev["Dist_k"], "Dist_k_real_test": ev["gt"]["Dist_k"],
         "Dist_k_ratio": ev["Dist_k"] / ev["gt"]["Dist_k"],
+        # The issue's protocol (one dance per track, one seed), repeated for every seed: the
+        # mean and the lowest Dist_k ratio of one seed's dances.
+        **per_seed_diversity(gen, real_test, len(a.seeds)),
         "FID_k_windows": fid(kw(gen), k_test),
         "FID_k_windows_real_train": fid(kw([j for _, j, _ in train]), k_test),
         "lag_generated": float(np.nanmedian([beat_lag(g, b) for g, b in zip(gen, gen_beats)])),

@@ -29,7 +29,7 @@ from .errors import AudioError, BundleError
 from .motion import Dance
 from .skeleton import BOTTOM_RATE, FPS, rigid_bones
 
-__all__ = ["generate", "generation_options", "beat_key_frames", "music_key_frames",
+__all__ = ["generate", "generation_options", "walk_seed", "beat_key_frames", "music_key_frames",
            "choose_style", "finish_joints", "dance_from_codes"]
 
 
@@ -144,6 +144,35 @@ def dance_from_codes(joints: np.ndarray, music: Any, key_frames: np.ndarray,
 
 # -- the pipeline ----------------------------------------------------------------------------
 
+def walk_seed(seed: int, key_frames: np.ndarray, options: Mapping[str, Any]) -> int:
+    """The seed of the graph walk: ``seed`` itself, or with the generation option
+    ``walk_seed_from_music`` a number drawn from ``seed`` and the music's key frames.
+
+    The walk reads nothing of the music but its number of beats, so with one seed every song
+    gets the same key motions (on real motion capture, whose graph has about one way on from
+    each key motion, the same routine: docs/graph.md, "Walks on real dance"). Mixing the key
+    frames into the seed gives each song its own walk; the same song and seed still give the
+    same dance.
+
+    Parameters
+    ----------
+    seed : int
+    key_frames : np.ndarray [shape=(K,)], int
+        The dance's key frames (60 fps).
+    options : mapping
+        :func:`generation_options`.
+
+    Returns
+    -------
+    int
+    """
+    if not options.get("walk_seed_from_music"):
+        return seed
+    import zlib
+    digest = zlib.crc32(np.asarray(key_frames, dtype=np.int64).tobytes())
+    return int(np.random.SeedSequence([int(seed) % 2 ** 32, digest]).generate_state(1)[0])
+
+
 def generation_options(bundle: Bundle, generation: Mapping[str, Any] | None = None,
                        **given: Any) -> dict[str, Any]:
     """How a bundle generates: :data:`rdkit_dance.interpolator.GENERATION_DEFAULTS`, over them
@@ -226,8 +255,8 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
     generation : dict, optional
         Generation options over the bundle's stored ones (:func:`generation_options`:
         ``repeat_penalty``, ``interp_top_k``, ``interp_top_p``, ``max_hold``,
-        ``merge_similar``, ``neighbours``, ``neighbour_weight``, ``interp_temperature``;
-        docs/interpolator.md, docs/graph.md).
+        ``merge_similar``, ``neighbours``, ``neighbour_weight``, ``interp_temperature``,
+        ``walk_seed_from_music`` (:func:`walk_seed`); docs/interpolator.md, docs/graph.md).
 
     Returns
     -------
@@ -274,7 +303,8 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
         vectors = tokenizer_code_vectors(bundle.tokenizer)
         graph = walk_graph(bundle.graph, vectors, opts["merge_similar"], opts["neighbours"],
                            opts["neighbour_weight"])
-        path = walk(graph, len(frames), seed=seed, temperature=walk_temperature,
+        path = walk(graph, len(frames), seed=walk_seed(seed, frames, opts),
+                    temperature=walk_temperature,
                     genre=genre, no_repeat=no_repeat, pinned=pinned, dead_end=dead_end,
                     code_vectors=vectors)
         timings["walk"] = time.perf_counter() - t

@@ -139,3 +139,28 @@ def test_generation_options_store_read_and_check_the_new_settings():
     bundle.manifest = dict(bundle.manifest, generation={"interp_temperature": -1})
     with pytest.raises(InterpolatorError, match="interp_temperature in the bundle's manifest"):
         generation_options(bundle)
+
+
+def test_walk_seed_from_music_gives_each_song_its_own_walk_and_stays_seeded():
+    """Off (the default), one seed walks the same key motions whatever the song (a shorter
+    song gets a prefix); on, the key frames enter the walk's seed: another song, another
+    walk, and the same song and seed still give the same dance."""
+    from rdkit_dance.bundle import load_bundle, sample_music_path
+    from rdkit_dance.pipeline import generate, generation_options, walk_seed
+    bundle = load_bundle()
+    nodes = lambda d: [tuple(n) for _, n, _ in d.meta["walk"]]  # noqa: E731
+    song = sample_music_path()
+    short, long_ = (generate(song, seed=0, bundle=bundle, max_duration=t) for t in (6.0, 9.0))
+    assert nodes(long_)[:len(nodes(short))] == nodes(short)          # the same routine
+    on = {"walk_seed_from_music": True}
+    a, b = (generate(song, seed=0, bundle=bundle, max_duration=t, generation=on)
+            for t in (6.0, 9.0))
+    assert nodes(b)[:len(nodes(a))] != nodes(a)
+    again = generate(song, seed=0, bundle=bundle, max_duration=6.0, generation=on)
+    assert np.array_equal(a.joints, again.joints)
+    opts = generation_options(bundle, on)
+    assert walk_seed(0, a.key_frames, opts) == walk_seed(0, again.key_frames, opts) != 0
+    assert walk_seed(0, a.key_frames, opts) != walk_seed(1, a.key_frames, opts)
+    assert walk_seed(5, a.key_frames, generation_options(bundle)) == 5
+    with pytest.raises(InterpolatorError, match="walk_seed_from_music in generation"):
+        generation_options(bundle, {"walk_seed_from_music": "yes"})

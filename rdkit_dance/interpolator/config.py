@@ -204,6 +204,7 @@ GENERATION_DEFAULTS: dict[str, Any] = {
     "merge_similar": 0.0,         # rdkit_dance.graph.merge_similar share (0: off)
     "neighbours": 0,              # rdkit_dance.graph.neighbour_transitions k (0: off)
     "neighbour_weight": 0.0,      # ... and its weight
+    "walk_seed_from_music": False,  # the walk's draws depend on the music's beats too
 }
 
 #: Generation options a bundle trained with a preset stores (manifest ``"generation"``,
