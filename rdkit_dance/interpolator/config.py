@@ -217,8 +217,11 @@ GENERATION_PRESETS: dict[str, dict[str, Any]] = {
     # (salsa: 2.8 bottom codes against 1.2), which puts the motion beat 1-2 frames after the
     # beat; a penalty of 0.5 on holding brings it to the data's timing. It still holds 57 % of
     # the bottom codes (the data: 30 %): a code held twice must change (max_hold 2) takes that
-    # to 38 %, the spans' speed from 0.74 to 0.78 of the dancers' and FID_k over 10-s windows
-    # from 191-204 to 183-184 (salsa development split, seeds 0-9 and 10-19; docs/graph.md,
-    # "Walks on real dance").
-    "mocap": {"repeat_penalty": 0.5, "max_hold": 2},
+    # to 38 %, the spans' speed from 0.74 to 0.78 of the dancers'. A walk on real mocap is
+    # nearly a replay of a training take, so one seed gave every song the same routine:
+    # walk_seed_from_music draws the walk's seed from the seed and the music's key frames.
+    # Together on the salsa development split (one dance per held-out take, seeds 0-9 and
+    # 10-19 each alone): Dist_k 0.92 / 0.83 -> 1.23 / 1.29 x the real takes', FID_k over
+    # 10-s windows 191 / 204 -> 179 / 160 (docs/graph.md, "Walks on real dance").
+    "mocap": {"repeat_penalty": 0.5, "max_hold": 2, "walk_seed_from_music": True},
 }
