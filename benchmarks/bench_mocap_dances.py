@@ -327,6 +327,10 @@ def main(argv=None) -> dict:
                                         used["neighbour_weight"])),
     }
     res["FID_k_ratio"] = res["FID_k_windows"] / res["FID_k_windows_real_train"]
+    # The protocol again: FID_k over the windows of one seed's dances, each seed alone.
+    one = [fid(kw(gen[s::len(a.seeds)]), k_test) for s in range(len(a.seeds))]
+    res["FID_k_windows_one_seed_mean"] = float(np.mean(one))
+    res["FID_k_windows_one_seed_max"] = float(np.max(one))
     for k in ("world", "root_xz"):     # how fast the dances move against the dancers
         res[f"{k}_speed_ratio"] = (np.mean([motion_speeds(g)[k] for g in gen])
                                    / np.mean([motion_speeds(j)[k] for j in real_test]))
