@@ -164,3 +164,16 @@ def test_walk_seed_from_music_gives_each_song_its_own_walk_and_stays_seeded():
     assert walk_seed(5, a.key_frames, generation_options(bundle)) == 5
     with pytest.raises(InterpolatorError, match="walk_seed_from_music in generation"):
         generation_options(bundle, {"walk_seed_from_music": "yes"})
+
+
+def test_the_shipped_salsa_bundle_stores_the_mocap_generation_preset():
+    """train all copies GENERATION_PRESETS[preset] into the manifest; the shipped salsa
+    bundle was updated through the same writer (its checksums verify on load)."""
+    from rdkit_dance.bundle import load_bundle
+    from rdkit_dance.interpolator import GENERATION_PRESETS
+    from rdkit_dance.pipeline import generation_options
+    salsa = load_bundle("salsa")
+    assert salsa.manifest["preset"] == "mocap"
+    assert salsa.manifest["generation"] == GENERATION_PRESETS["mocap"]
+    opts = generation_options(salsa)
+    assert opts["max_hold"] == 2 and opts["walk_seed_from_music"] is True
