@@ -105,6 +105,32 @@ def test_regenerating_one_span_keeps_every_other_span_bitwise(session, data_spee
     assert np.array_equal(full.bottom_codes, d1.bottom_codes)
 
 
+@pytest.mark.slow
+def test_with_a_bundle_that_stores_decoding_options_the_studio_still_equals_generate(song,
+                                                                                    tmp_path):
+    # The salsa bundle's preset decodes with a repeat penalty and a minimum-change rule
+    # (manifest "generation"); the studio's dance, before and after a partial regeneration,
+    # is the one generate() makes of the same walk with the same bundle.
+    salsa = rd.load_bundle("salsa")
+    gen = salsa.manifest.get("generation") or {}
+    assert gen.get("repeat_penalty") and gen.get("max_hold"), gen
+    s = StudioSession(salsa, folder_root=tmp_path)
+    try:
+        s.set_music(song)
+        s.make_dance()
+        k = s.n_beats // 2
+        s.choose(k, _other_candidate(s, k, new_top=False))
+        d = s.make_dance()
+        assert s.last_regeneration["bottom"] == 2, s.last_regeneration
+        full = rd.generate(s.music, genre=s.style_genre, seed=s.seed,
+                           pinned=dict(enumerate(s.nodes)), bundle=salsa)
+        assert np.array_equal(full.bottom_codes, d.bottom_codes)
+        assert np.array_equal(full.top_codes, d.top_codes)
+        assert np.array_equal(full.joints, d.joints)
+    finally:
+        s.close()
+
+
 def test_an_unchanged_walk_decodes_nothing_again(session):
     session.make_dance()
     d = session.make_dance()

@@ -334,8 +334,9 @@ class StudioSession:
 
         The stages are the pipeline's, in ``generate``'s order and settings: the style
         vector (:func:`~rdkit_dance.pipeline.choose_style`), top then bottom codes between
-        the key motions (:func:`~rdkit_dance.interpolator.interpolate_dance`, greedy, with
-        the spans of the last dance reused where their keys and context are unchanged), the
+        the key motions (:func:`~rdkit_dance.interpolator.interpolate_dance`, greedy, with the
+        bundle's repeat penalty and minimum-change rule, and the spans of the last dance
+        reused where their keys and context are unchanged), the
         tokenizer's decoder, rigid bones and planted feet
         (:func:`~rdkit_dance.pipeline.finish_joints`), then
         :func:`~rdkit_dance.pipeline.dance_from_codes`. The result equals
@@ -350,11 +351,15 @@ class StudioSession:
         import torch
 
         from ..interpolator import interpolate_dance
-        from ..pipeline import choose_style, dance_from_codes, finish_joints
+        from ..pipeline import choose_style, dance_from_codes, finish_joints, generation_options
         if not self.nodes:
             raise GraphError("no song yet: upload one or pick a track")
         b = self.bundle
         t0 = time.perf_counter()
+        # The bundle's decoding options (its preset's: e.g. the mocap preset's repeat penalty
+        # and minimum-change rule), as generate() uses them; they act within a span, so a
+        # reused span stays what it was. Sampling would not: the studio decodes greedily.
+        opts = generation_options(b)
         style, style_genre = choose_style(b, self.nodes, self.style_genre)
         reuse = None
         if self._codes is not None:
@@ -370,7 +375,9 @@ class StudioSession:
             torch.manual_seed(self.seed)
             top, bottom, info = interpolate_dance(b.top_model, b.bottom_model, self.key_frames,
                                                   list(self.nodes), self.n_frames, style=style,
-                                                  return_info=True, reuse=reuse)
+                                                  return_info=True, reuse=reuse,
+                                                  repeat_penalty=opts["repeat_penalty"],
+                                                  max_hold=opts["max_hold"])
             t1 = time.perf_counter()
             joints = finish_joints(b.tokenizer.decode_chunked(top, bottom, np.zeros(3),
                                                               self.n_frames),
