@@ -156,9 +156,13 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
     "mocap,PQ2x32": ("mocap", {"bottom_groups": 2}),
     "mocap,PQ2x64": ("mocap", {"bottom_groups": 2, "k_bottom": 4096}),
     "mocap,PQ4x8": ("mocap", {"bottom_groups": 4, "k_bottom": 4096}),
+    "mocap,4800": ("mocap", {"min_steps": 4800}),
+    "mocap,PQ2x64,4800": ("mocap", {"bottom_groups": 2, "k_bottom": 4096, "min_steps": 4800}),
     # Residual quantisation (group_mode "residual"): each codebook codes what the ones before left.
     "mocap,RVQ2x64": ("mocap", {"bottom_groups": 2, "k_bottom": 4096, "group_mode": "residual"}),
     "mocap,RVQ2x32": ("mocap", {"bottom_groups": 2, "group_mode": "residual"}),
+    # 16 bits a slot (65,536 ids: more than an interpolator can learn here; do bits help?)
+    "mocap,RVQ4x16": ("mocap", {"bottom_groups": 4, "k_bottom": 65536, "group_mode": "residual"}),
     # Stage 2 also trains E1 (frozen after stage 1 otherwise: what E1 dropped for the top
     # codes alone, the bottom codes cannot get back)
     "mocap,E1 in stage 2": ("mocap", {"stage2_encoder": True}),

@@ -102,7 +102,8 @@ class TokenizerConfig:
             if getattr(self, f) < 1:
                 raise ValueError(f"{f} must be positive, got {getattr(self, f)}")
         if self.group_mode not in ("product", "residual"):
-            raise ValueError(f"group_mode must be 'product' or 'residual', got {self.group_mode!r}")
+            raise ValueError(f"group_mode must be 'product' or 'residual', "
+                             f"got {self.group_mode!r}")
         cd = self.code_dim or self.channels
         for level in ("top", "bottom"):
             g, k = getattr(self, f"{level}_groups"), getattr(self, f"k_{level}")

@@ -94,8 +94,14 @@ class Tokenizer:
 
     def __repr__(self) -> str:
         c = self.config
-        return (f"Tokenizer({c.name!r}, levels={c.levels}, C={c.channels}, K_top={self.k_top}, "
-                f"K_bottom={c.k_bottom})")
+
+        def k(level: str, n: int) -> str:  # a grouped level: its ids and how they are made
+            g = getattr(c, f"{level}_groups", 1)
+            if g == 1 or n == 1:
+                return str(n)
+            return f"{n} ({g} x {round(n ** (1 / g))} {c.group_mode})"
+        return (f"Tokenizer({c.name!r}, levels={c.levels}, C={c.channels}, "
+                f"K_top={k('top', self.k_top)}, K_bottom={k('bottom', c.k_bottom)})")
 
     def _device(self) -> torch.device:
         return self.model.mean.device
