@@ -220,17 +220,67 @@ def no_quantiser(corpus: Path, out: Path) -> dict:
             "groups_cm": {}, "steps": res.step, "seconds": round(res.seconds, 1)}
 
 
+def facing_free_corpus(corpus: Path, out: Path) -> Path:
+    """A copy of ``corpus`` whose every frame is turned about the vertical through the root
+    so that the hips face +z (the root path kept): the same poses with the dancer's facing
+    taken out. A tokenizer trained and scored on it measures what removing the facing from
+    the codes would give if the decoder knew the true facing (an upper bound of that lever:
+    the joint errors do not change when a frame is turned back)."""
+    import shutil
+
+    from rdkit_dance.skeleton import JOINT_INDEX
+    if (out / "corpus.json").is_file():
+        return out
+    (out / "dances").mkdir(parents=True, exist_ok=True)
+    meta = json.loads((corpus / "corpus.json").read_text())
+    for clip in meta["clips"]:
+        src = np.load(corpus / clip["dance"], allow_pickle=False)
+        arrays = {k: src[k] for k in src.files}
+        j = arrays["joints"].astype(np.float64)
+        across = j[:, JOINT_INDEX["lhip"]] - j[:, JOINT_INDEX["rhip"]]
+        # facing = up x across (the SMPL body faces +z with its left hip at +x)
+        theta = np.arctan2(-across[:, 2], across[:, 0])       # turn that brings across to +x
+        c, s_ = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        rel = j - j[:, :1]
+        x, z = rel[..., 0].copy(), rel[..., 2].copy()
+        rel[..., 0], rel[..., 2] = c * x - s_ * z, s_ * x + c * z
+        arrays["joints"] = (rel + j[:, :1]).astype(src["joints"].dtype)
+        np.savez(out / clip["dance"], **arrays)
+    shutil.copy(corpus / "corpus.json", out / "corpus.json")
+    return out
+
+
+def unseen_ids(tokenizer_dir: Path, corpus: Path) -> float:
+    """The share of the held-out clips' bottom codes that never occur in the training clips'
+    codes: how often a (product or residual) quantiser names a held-out slot by a
+    combination it never gave a training slot."""
+    from rdkit_dance.datasets import load_corpus
+    from rdkit_dance.vqvae import Tokenizer
+    c, tok = load_corpus(corpus), Tokenizer.load(tokenizer_dir)
+
+    def bottom(clips):
+        return np.concatenate([b for _, b in tok.encode_many(
+            [clip.load_dance(fps=tok.fps).joints for clip in clips])])
+    seen = set(bottom(c.train).tolist())
+    return float(np.mean([b not in seen for b in bottom(c.test).tolist()]))
+
+
 def ablation(name: str, corpus: Path, out: Path) -> dict:
     """One row of the tokenizer ablation: held-out and training-clip MPJPE, by group
-    (``no-quantiser``: :func:`no_quantiser`)."""
+    (``no-quantiser``: :func:`no_quantiser`; ``NAME,facing removed``: variant NAME trained
+    and scored on :func:`facing_free_corpus`)."""
     from rdkit_dance.train import train_tokenizer
     if name == "no-quantiser":
         return no_quantiser(corpus, out)
+    if name.endswith(",facing removed"):  # any variant, on the corpus without the facing
+        corpus = facing_free_corpus(corpus, out.parent / f"{corpus.name}_facing_free")
+        name = name[:-len(",facing removed")]
     preset, kw = ABLATIONS[name]
     load0 = os.getloadavg()[0]
     m = train_tokenizer(corpus, out, preset=preset, seed=0, progress=False, resume=False, **kw)
     return {"mpjpe_cm": 100 * m["mpjpe_m"], "train_mpjpe_cm": 100 * m["train_mpjpe_m"],
             "groups_cm": {g: 100 * v for g, v in m["mpjpe_by_group_m"].items()},
+            "unseen_test_ids": unseen_ids(out, corpus),
             "steps": m["steps"], "seconds": m["train_seconds"],
             "load": [round(load0, 1), round(os.getloadavg()[0], 1)]}
 
@@ -335,7 +385,8 @@ def main() -> None:
                         "(data/samples/bundle_salsa)")
     p.add_argument("--ablation", nargs="+", default=None, metavar="NAME",
                    help=f"train these tokenizer variants instead ({', '.join(ABLATIONS)}, "
-                        "no-quantiser) on the corpora of --runs")
+                        "no-quantiser; 'NAME,facing removed': NAME on the corpus turned to "
+                        "face +z, facing_free_corpus) on the corpora of --runs")
     args = p.parse_args()
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     out = args.out or Path(tempfile.mkdtemp(prefix="bench_real_data_"))
