@@ -166,12 +166,8 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
     # Stage 2 also trains E1 (frozen after stage 1 otherwise: what E1 dropped for the top
     # codes alone, the bottom codes cannot get back)
     "mocap,E1 in stage 2": ("mocap", {"stage2_encoder": True}),
-    "mocap,E1 in stage 2,RVQ2x64": ("mocap", {"stage2_encoder": True, "bottom_groups": 2,
-                                              "k_bottom": 4096, "group_mode": "residual"}),
     # Factorised codes: quantise a narrow projection (ViT-VQGAN's low-dimensional lookup)
     "mocap,code_dim16": ("mocap", {"code_dim": 16}),
-    "mocap,code_dim16,PQ2x64": ("mocap", {"code_dim": 16, "bottom_groups": 2,
-                                          "k_bottom": 4096}),
     # One level (the bottom codebook trains with E1; diagnostic: no top codes for the graph)
     "mocap,1level": ("mocap", {"levels": 1}),
     # Mirroring alone (augment_turn 0), and with small turns: more poses, the facing kept.
