@@ -7,6 +7,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # pip name -> conda name where they differ
@@ -128,3 +130,25 @@ def test_every_subpackage_is_installed():
              for p in (ROOT / "rdkit_dance").rglob("__init__.py")}
     assert found - listed == set(), f"not in pyproject's packages: {sorted(found - listed)}"
     assert listed - found == set(), f"listed but no such package: {sorted(listed - found)}"
+
+
+def test_the_wheel_holds_every_file_of_the_package(tmp_path):
+    # The studio's Voila template, the widgets' JS/CSS and the JSON tables are package data:
+    # an editable install reads them from the checkout, a wheel only if pyproject lists them
+    # (setuptools warns about the template folder; this says whether it is really shipped).
+    import shutil
+    import zipfile
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("needs the git checkout (its tracked files are the reference)")
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                        "-q", "-w", str(tmp_path), str(ROOT)], capture_output=True, text=True)
+    if r.returncode != 0 and "No module named" in r.stderr:
+        pytest.skip(f"cannot build a wheel here: {r.stderr.strip().splitlines()[-1]}")
+    assert r.returncode == 0, r.stderr
+    (wheel,) = tmp_path.glob("rdkit_dance-*.whl")
+    shipped = set(zipfile.ZipFile(wheel).namelist())
+    tracked = subprocess.run(["git", "ls-files", "rdkit_dance"], capture_output=True, text=True,
+                             cwd=ROOT, check=True).stdout.split()
+    assert tracked and set(tracked) - shipped == set()
+    assert "rdkit_dance/studio/voila/templates/rdkit-studio/index.html.j2" in shipped
