@@ -40,18 +40,27 @@ from test_lessons import FIGURES, check_player
 
 #: The whole CC BY recording (61.5 s), when the checkout sits beside the shared data:
 #: ``RDKIT_DANCE_STUDIO_LONG_SONG=1`` uploads it (docs/studio.md's figures). By default the
-#: test uploads the bundled 30-s excerpt of the same recording: the player check waits for
-#: every play frame to be rendered, and half the frames keep CI's browser step short.
+#: test uploads the first ``SHORT_SONG_S`` seconds of the bundled excerpt of the same
+#: recording: the player check waits for every play frame to be rendered and the MP4 export
+#: renders them all again, so a short song keeps CI's browser step short.
 SHARED_SONG = ROOT.parent / "shared" / "data" / "real" / "music" / "Kevin_MacLeod_-_Vibe_Ace.hq.ogg"
+SHORT_SONG_S = 15.0
 #: The upload cap the test starts the studio with (MB): the song is under it, junk over it.
 CAP_MB = 5
 
 
-def song() -> Path:
+def song(scratch: Path) -> Path:
+    """The song to upload: the long recording if asked for, else a 15-s cut of the bundled
+    excerpt (a real recording, written as Ogg Vorbis as a user's file would be)."""
     if os.environ.get("RDKIT_DANCE_STUDIO_LONG_SONG") and SHARED_SONG.is_file():
         return SHARED_SONG
+    import soundfile
+
     from rdkit_dance.datasets import sample_real_music_path
-    return sample_real_music_path()
+    y, sr = soundfile.read(str(sample_real_music_path()), dtype="float32")
+    out = scratch / "Vibe_Ace_first_15s.ogg"
+    soundfile.write(str(out), y[:int(SHORT_SONG_S * sr)], sr, format="OGG", subtype="VORBIS")
+    return out
 
 
 class Studio:
@@ -200,7 +209,7 @@ def test_studio_upload_edit_play_export_and_bad_input(driver, studio, scratch):
     driver.switch_to.window(main)
 
     # A real song through the file input.
-    music = song()
+    music = song(scratch)
     t = time.time()
     page.upload(music)
     text = page.wait_message(r"\d+ beats", 180)
