@@ -20,7 +20,13 @@ ROOT = Path(__file__).resolve().parents[1]
 MUSIC = next((ROOT / "data" / "samples" / "corpus" / "music").glob("*.ogg"))
 _GLVND = any(Path(d).is_dir() for d in ("/usr/share/glvnd/egl_vendor.d",
                                         "/etc/glvnd/egl_vendor.d"))
-needs_gl = pytest.mark.skipif(not rendering_available(), reason="no off-screen OpenGL here")
+
+
+@pytest.fixture
+def gl():
+    """Skip where off-screen OpenGL is missing (probed when a test needs it, not at import)."""
+    if not rendering_available():
+        pytest.skip("no off-screen OpenGL here")
 
 
 def _dance(n: int = 40) -> Dance:
@@ -35,8 +41,7 @@ def _dance(n: int = 40) -> Dance:
     return Dance(joints=joints.astype(np.float32), fps=60.0)
 
 
-@needs_gl
-def test_the_worker_writes_what_write_mp4_writes_and_survives_a_bad_request(tmp_path):
+def test_the_worker_writes_what_write_mp4_writes_and_survives_a_bad_request(gl, tmp_path):
     dance = _dance()
     here = write_mp4(dance, tmp_path / "here.mp4", music=MUSIC, size=(160, 128))
     with VideoWorker() as worker:
@@ -81,9 +86,8 @@ def test_a_worker_on_a_machine_without_egl_says_so_and_the_answer_is_kept(tmp_pa
     assert not (tmp_path / "d.mp4").exists()
 
 
-@needs_gl
 @pytest.mark.slow   # a real process: interpreter, torch, the models, a 2-s video
-def test_generate_video_as_a_process_leaves_whole_files_and_no_temporary_ones(tmp_path):
+def test_generate_video_as_a_process_leaves_whole_files_and_no_temporary_ones(gl, tmp_path):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = dict(os.environ, TMPDIR=str(tmp), OMP_NUM_THREADS="1")

@@ -20,6 +20,7 @@ Run as ``python -m rdkit_dance.animate.worker [PROGRESS_FD]``; users never run i
 """
 from __future__ import annotations
 
+import builtins
 import json
 import os
 import subprocess
@@ -31,6 +32,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .. import errors
 from ..errors import RenderingUnavailable
 from . import render
 
@@ -126,12 +128,8 @@ class VideoWorker:
         bad music, ``FileNotFoundError``), with its message; ``RenderingUnavailable`` if the
         probe failed; ``RuntimeError`` if the child died.
         """
-        from .video import check_music
-
         self.wait_ready()
-        d = render.as_dance(dance)
-        if music is not None:
-            check_music(music)      # refused here, in this process, with the same message
+        d = render.as_dance(dance)     # bad joints refused here; music, size and fps by the child
         path = Path(path)
         with self._lock:
             joints = Path(self._tmp.name) / "joints.npy"
@@ -154,8 +152,11 @@ class VideoWorker:
                                f"{path}: {' | '.join(tail) or 'no message'}")
         answer = json.loads(line)
         if "error" in answer:
-            kind = {"ValueError": ValueError, "FileNotFoundError": FileNotFoundError,
-                    "MotionError": ValueError}.get(answer.get("type"), RuntimeError)
+            # The child's exception class again: a builtin or one of the package's own.
+            kind = getattr(errors, answer.get("type", ""), None) or getattr(
+                builtins, answer.get("type", ""), None)
+            if not (isinstance(kind, type) and issubclass(kind, Exception)):
+                kind = RuntimeError
             raise kind(answer["error"])
         return path
 
