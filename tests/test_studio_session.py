@@ -131,6 +131,30 @@ def test_with_a_bundle_that_stores_decoding_options_the_studio_still_equals_gene
         s.close()
 
 
+def test_with_walk_seed_from_music_two_songs_get_two_walks_at_one_seed(song, tmp_path):
+    # The salsa bundle's preset draws the walk's seed from the seed and the music's beats, as
+    # generate() does: the same seed on another song is another routine.
+    salsa = rd.load_bundle("salsa")
+    assert (salsa.manifest.get("generation") or {}).get("walk_seed_from_music")
+    import soundfile
+
+    y, sr = soundfile.read(str(song), dtype="float32")
+    walks = []
+    for i, (start, length) in enumerate(((0.0, 12.0), (12.0, 12.0))):
+        part = tmp_path / f"part{i}.wav"
+        soundfile.write(str(part), y[int(start * sr):int((start + length) * sr)], sr)
+        s = StudioSession(salsa, folder_root=tmp_path / f"s{i}")
+        try:
+            s.set_music(part)
+            walks.append(list(s.nodes))
+            s.rewalk(seed=s.seed)
+            assert list(s.nodes) == walks[-1]          # same song, same seed: same walk
+        finally:
+            s.close()
+    n = min(map(len, walks))
+    assert walks[0][:n] != walks[1][:n]
+
+
 def test_an_unchanged_walk_decodes_nothing_again(session):
     session.make_dance()
     d = session.make_dance()

@@ -279,7 +279,7 @@ class StudioSession:
             the style of the dance (the walk's majority genre when None).
         """
         from ..graph import tokenizer_code_vectors, walk
-        from ..pipeline import choose_style
+        from ..pipeline import choose_style, generation_options, walk_seed
         if not self.n_beats:
             raise GraphError("no song yet: upload one or pick a track")
         g = self.bundle.graph
@@ -290,8 +290,12 @@ class StudioSession:
         seed = self.seed if seed is None else int(seed)
         temperature = self.temperature if temperature is None else float(temperature)
         fixed = self.fixed()
-        w = walk(g, self.n_beats, seed=seed, temperature=temperature, genre=genre,
-                 pinned=fixed, dead_end="nearest", code_vectors=self._code_vectors)
+        # The walk's seed as generate() draws it: with the bundle's walk_seed_from_music
+        # (the mocap preset), each song gets its own walk for the same seed.
+        w = walk(g, self.n_beats, seed=walk_seed(seed, self.key_frames,
+                                                 generation_options(self.bundle)),
+                 temperature=temperature, genre=genre, pinned=fixed, dead_end="nearest",
+                 code_vectors=self._code_vectors)
         if record:
             self._snapshot("re-walk")
         self.nodes = list(w.nodes)
