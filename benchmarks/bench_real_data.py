@@ -173,7 +173,20 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
     # Mirroring alone (augment_turn 0), and with small turns: more poses, the facing kept.
     "mocap+mirror": ("mocap", {"augment": True, "augment_turn": 0.0}),
     "mocap+mirror,turn30": ("mocap", {"augment": True, "augment_turn": 30.0}),
+    # Detail codes (TokenizerConfig.detail_layers): L residual codes under every bottom code,
+    # the id unchanged; "mocap" has 4 of 1,024 since 2026-12-24 (the rows before it: none).
+    "mocap,details4": ("mocap", {}),
+    "mocap,details1": ("mocap", {"detail_layers": 1}),
+    "mocap,details2": ("mocap", {"detail_layers": 2}),
+    "mocap,details3": ("mocap", {"detail_layers": 3}),
+    "mocap,details5": ("mocap", {"detail_layers": 5}),
+    "mocap,details3,K256": ("mocap", {"detail_layers": 3, "k_detail": 256}),
+    "mocap,details3,dropout0.2": ("mocap", {"detail_layers": 3, "detail_dropout": 0.2}),
+    "mocap,predictor": ("mocap", {"detail_steps": 800}),
 }
+#: The rows above that keep the mocap preset's details; every other "mocap" row was measured
+#: before the preset had them and trains without (detail_layers 0), as it did then.
+DETAIL_ROWS = {n for n in ABLATIONS if n.startswith(("mocap,details", "mocap,predictor"))}
 
 
 def no_quantiser(corpus: Path, out: Path) -> dict:
@@ -194,7 +207,7 @@ def no_quantiser(corpus: Path, out: Path) -> dict:
         def forward(self, z):
             return z, torch.zeros(z.shape[:-1], dtype=torch.long), torch.zeros(())
 
-    cfg = TokenizerConfig.preset("mocap")
+    cfg = TokenizerConfig.preset("mocap", detail_layers=0)   # as measured: no details
     c = load_corpus(corpus)
     model, stages = tokenizer_stages(cfg, c.train, 0)
     model.vq_top, model.vq_bottom = Identity(), Identity()
@@ -272,11 +285,16 @@ def ablation(name: str, corpus: Path, out: Path) -> dict:
         corpus = facing_free_corpus(corpus, out.parent / f"{corpus.name}_facing_free")
         name = name[:-len(",facing removed")]
     preset, kw = ABLATIONS[name]
+    if preset == "mocap" and name not in DETAIL_ROWS:
+        kw = {"detail_layers": 0, **kw}
     load0 = os.getloadavg()[0]
     m = train_tokenizer(corpus, out, preset=preset, seed=0, progress=False, resume=False, **kw)
     return {"mpjpe_cm": 100 * m["mpjpe_m"], "train_mpjpe_cm": 100 * m["train_mpjpe_m"],
             "groups_cm": {g: 100 * v for g, v in m["mpjpe_by_group_m"].items()},
             "unseen_test_ids": unseen_ids(out, corpus),
+            "ids_only_cm": 100 * m["mpjpe_ids_only_m"] if "mpjpe_ids_only_m" in m else None,
+            "predicted_details_cm": (100 * m["mpjpe_predicted_details_m"]
+                                     if "mpjpe_predicted_details_m" in m else None),
             "steps": m["steps"], "seconds": m["train_seconds"],
             "load": [round(load0, 1), round(os.getloadavg()[0], 1)]}
 
@@ -298,7 +316,8 @@ def ship(src: Path, dst: Path) -> Path:
         shutil.rmtree(dst)
     (dst / "tokenizer").mkdir(parents=True)
     (dst / "interpolator").mkdir()
-    Tokenizer.load(src / "tokenizer").save(dst / "tokenizer", ema_state=False)
+    # float16 weights and codebooks: the four detail codebooks fit data/samples' 15 MB
+    Tokenizer.load(src / "tokenizer").save(dst / "tokenizer", ema_state=False, half=True)
     for rel in ("graph.json", "interpolator/top.pt", "interpolator/bottom.pt",
                 "interpolator/style.pt"):
         if (src / rel).is_file():

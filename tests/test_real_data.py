@@ -342,7 +342,9 @@ def test_mocap_preset_trains_on_a_few_salsa_takes(tmp_path):
     tok = json.loads((bundle / "tokenizer" / "metrics.json").read_text())
     assert tok["preset"] == "mocap" and tok["eval_split"] == "test"
     assert 0 < tok["mpjpe_m"] < 1 and set(tok["mpjpe_by_group_m"]) >= {"hands", "feet"}
+    # 48 steps of the two stages (no detail predictor in mocap) and four detail codes
     assert tok["steps"] == 48 and tok["config"]["k_bottom"] == 1024
+    assert tok["config"]["detail_layers"] == 4 and 0 < tok["mpjpe_ids_only_m"] < 1
     interp = json.loads((bundle / "interpolator" / "metrics.json").read_text())
     for level in ("top", "bottom"):
         assert interp[level]["greedy"]["interior"] is not None

@@ -263,10 +263,13 @@ def tokenizer_stages(config: Any, clips: Sequence[Any], seed: int = 0) -> tuple[
     stages = []
     names = ["top", "bottom"] if cfg.levels == 2 else ["bottom"]
     n_top, n_bottom = planned_steps(cfg, data.n_frames)
+    n_detail = getattr(cfg, "detail_steps", 0) if getattr(cfg, "detail_layers", 0) else 0
+    if n_detail:
+        names.append("detail")   # the predictor of the details, on the finished codes
     for i, name in enumerate(names):
-        n = {"top": n_top, "bottom": n_bottom}[name]
+        n = {"top": n_top, "bottom": n_bottom, "detail": n_detail}[name]
         val = None
-        if segments:
+        if segments and name != "detail":
             def val(name: str = name) -> float:
                 return validation_mpjpe(model, segments, name)
         stages.append(Stage(name=name, steps=n, module=_stage_module(model, name),
@@ -290,7 +293,11 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
         ``joint_acceleration_error_mps2``: the same for the first and second time
         differences of the root-relative joints (what eq. 3's α and β terms train; m/s,
         m/s²); ``per_joint_m`` (24,) the MPJPE per joint; ``mpjpe_by_group_m`` {group: metres}
-        the MPJPE of each of :data:`JOINT_GROUPS`.
+        the MPJPE of each of :data:`JOINT_GROUPS`. A tokenizer with details is scored on
+        its whole reconstruction (ids and details, as :meth:`~rdkit_dance.vqvae.Tokenizer.
+        reconstruct`); ``mpjpe_ids_only_m`` is then the MPJPE from the ids alone and, with a
+        detail predictor, ``mpjpe_predicted_details_m`` from the ids and the predicted
+        details (how a generated code sequence is decoded).
 
     Raises
     ------
@@ -302,29 +309,40 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
     dances = [d for d in dances if d.n_frames >= TOP_RATE]
     if not dances:
         raise CorpusError(f"no clip of {TOP_RATE} frames or more (one top code) to evaluate on")
-    codes = tokenizer.encode_many([d.joints for d in dances], names=[d.name for d in dances])
-    recs = tokenizer.decode_many(codes, starts=[d.joints[0, 0] for d in dances],
-                                 n_frames=[d.n_frames for d in dances])
+    codes = tokenizer.encode_many([d.joints for d in dances], names=[d.name for d in dances],
+                                  details=True)
+    starts, lengths = [d.joints[0, 0] for d in dances], [d.n_frames for d in dances]
+    recs = tokenizer.decode_many(codes, starts=starts, n_frames=lengths)
     err_j, err_v, err_d1, err_d2 = [], [], [], []
     fps = tokenizer.fps
-    for d, (t, b), rec in zip(dances, codes, recs):
+    for d, (t, b, dc), rec in zip(dances, codes, recs):
         rel, vel, _ = to_root_relative(d.joints, d.fps)
         rel_hat = rec - rec[:, :1]
         err_j.append(np.linalg.norm(rel_hat - rel, axis=-1))
         d1 = np.diff(rel_hat - rel, axis=0) * fps
         err_d1.append(np.linalg.norm(d1, axis=-1)[:, 1:].ravel())
         err_d2.append(np.linalg.norm(np.diff(d1, axis=0) * fps, axis=-1)[:, 1:].ravel())
-        v_hat = tokenizer.root_velocity(t, b)[:d.n_frames]
+        v_hat = tokenizer.root_velocity(t, b, dc)[:d.n_frames]
         err_v.append(np.linalg.norm(v_hat - vel, axis=-1))
     ej = np.concatenate(err_j)
     from ..skeleton import JOINT_INDEX
     groups = {g: float(ej[:, [JOINT_INDEX[n] for n in names]].mean())
               for g, names in JOINT_GROUPS.items()}
-    return {"mpjpe_m": float(ej[:, 1:].mean()), "per_joint_m": ej.mean(0).round(5).tolist(),
-            "mpjpe_by_group_m": groups,
-            "root_velocity_error_mps": float(np.concatenate(err_v).mean()),
-            "joint_velocity_error_mps": float(np.concatenate(err_d1).mean()),
-            "joint_acceleration_error_mps2": float(np.concatenate(err_d2).mean())}
+    out = {"mpjpe_m": float(ej[:, 1:].mean()), "per_joint_m": ej.mean(0).round(5).tolist(),
+           "mpjpe_by_group_m": groups,
+           "root_velocity_error_mps": float(np.concatenate(err_v).mean()),
+           "joint_velocity_error_mps": float(np.concatenate(err_d1).mean()),
+           "joint_acceleration_error_mps2": float(np.concatenate(err_d2).mean())}
+    if tokenizer.detail_layers:
+        def mpjpe_of(decoded: list[tuple]) -> float:
+            recs = tokenizer.decode_many(decoded, starts=starts, n_frames=lengths)
+            errs = [np.linalg.norm((r - r[:, :1]) - to_root_relative(d.joints, d.fps)[0],
+                                   axis=-1)[:, 1:] for d, r in zip(dances, recs)]
+            return float(np.concatenate(errs).mean())
+        out["mpjpe_ids_only_m"] = mpjpe_of([(t, b, dc[:, :0]) for t, b, dc in codes])
+        if tokenizer.predicts_details:
+            out["mpjpe_predicted_details_m"] = mpjpe_of([(t, b) for t, b, _ in codes])
+    return out
 
 
 def train_tokenizer(corpus_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
@@ -350,7 +368,8 @@ def train_tokenizer(corpus_dir: str | Path, out_dir: str | Path, preset: str = "
     steps : int, optional
         Total steps over both stages, split in the preset's ratio (a single-level model
         trains all of them in its one stage); replaces a preset's corpus-scaled count
-        (``epochs``, :func:`planned_steps`).
+        (``epochs``, :func:`planned_steps`). A detail predictor's stage (``detail_steps``)
+        comes on top, scaled by ``steps`` over the preset's steps (at least 1).
     resume : bool
         Continue from ``out_dir/train_state.pt`` if there is one.
     **overrides
@@ -392,8 +411,11 @@ def train_tokenizer(corpus_dir: str | Path, out_dir: str | Path, preset: str = "
         top = round(steps * cfg.steps_top / cfg.steps)
         if cfg.levels == 2:
             top = min(max(1, top), steps - 1)
-        # An explicit count is what runs: it replaces the corpus-scaled one (epochs).
-        cfg = dataclasses.replace(cfg, steps_top=top, steps_bottom=steps - top, epochs=0.0)
+        # An explicit count is what runs: it replaces the corpus-scaled one (epochs); the
+        # detail predictor's stage (if any) is scaled by the same factor.
+        detail = cfg.detail_steps and max(1, round(cfg.detail_steps * steps / cfg.steps))
+        cfg = dataclasses.replace(cfg, steps_top=top, steps_bottom=steps - top, epochs=0.0,
+                                  detail_steps=detail)
     corpus = load_corpus(corpus_dir)
     train_clips = corpus.train
     if not train_clips:

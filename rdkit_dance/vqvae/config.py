@@ -55,6 +55,15 @@ class TokenizerConfig:
     top_groups: int = 1           # the same for the top level
     group_mode: str = "product"    # how the groups combine: 'product' (channel slices) or
                                   # 'residual' (each quantises the remainder)
+    detail_layers: int = 0        # L > 0: every bottom code gets L residual detail codes
+                                  # (each quantises what the code and the details before it
+                                  # left); the id stays the bottom code (docs/tokenizer.md)
+    k_detail: int = 0             # codes per detail codebook; 0 = k_bottom
+    detail_dropout: float = 0.5   # training: the fraction of windows decoded with a random
+                                  # number (0..L) of their details, so fewer decode sanely
+    detail_steps: int = 0         # > 0 (with details): a third stage of this many steps trains
+                                  # a predictor of the details from the ids, which decodes
+                                  # code sequences that come without details (generated ones)
     levels: int = 2               # 2 = VQ-VAE-2; 1 = single-level VQ-VAE ablation (Table 2)
     stage2_encoder: bool = False  # stage 2 also trains E1 (the top codes follow it); False:
                                   # E1 frozen after stage 1 (the paper's two stages)
@@ -114,6 +123,11 @@ class TokenizerConfig:
                 group_codes(k, g)
             except ValueError as exc:
                 raise ValueError(f"k_{level} = {k} with {level}_groups = {g}: {exc}") from None
+        for f in ("detail_layers", "k_detail", "detail_steps"):
+            if getattr(self, f) < 0:
+                raise ValueError(f"{f} must be 0 or more, got {getattr(self, f)}")
+        if not 0.0 <= self.detail_dropout <= 1.0:
+            raise ValueError(f"detail_dropout must be in [0, 1], got {self.detail_dropout}")
         if not 0.0 <= self.val_fraction < 0.5:
             raise ValueError(f"val_fraction must be in [0, 0.5), got {self.val_fraction}")
         for f in ("epochs", "min_steps", "patience"):
@@ -164,12 +178,16 @@ class TokenizerConfig:
 #: training-clip error from 3.8 to 6.3 cm and the held-out one from 6.55 to 6.77. No
 #: validation split: holding out the last 10 % of every clip never stopped it early (the
 #: held-out error still fell at the end) and cost 6.44 -> 6.61 cm on the salsa
-#: (``val_fraction``/``patience`` turn it on).
+#: (``val_fraction``/``patience`` turn it on). Four detail codes of 1,024 under every bottom
+#: code (residual, detail dropout 0.5): 6.44 -> 3.38 cm held out on the salsa (1, 2, 3, 5
+#: details: 5.09, 4.24, 3.73, 3.22 cm; 256-code details 4.02 cm at 3), the ids alone
+#: 6.66 cm; no detail predictor (its most likely details decoded the ids to 7.34 cm).
 PRESETS: dict[str, TokenizerConfig] = {
     "tiny": TokenizerConfig(),
     "paper": TokenizerConfig(name="paper", channels=512, k_top=256, k_bottom=512, depth=2,
                              window=240, batch_size=64, lr=1e-5, vel_weight=1.0,
                              restart_threshold=1.0, steps_top=100_000, steps_bottom=100_000),
     "mocap": TokenizerConfig(name="mocap", k_top=128, k_bottom=1024, epochs=150,
-                             min_steps=2400, steps_top=2000, steps_bottom=4000),
+                             min_steps=2400, steps_top=2000, steps_bottom=4000,
+                             detail_layers=4),
 }

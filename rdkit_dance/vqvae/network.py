@@ -40,7 +40,7 @@ from torch import nn
 
 from ..skeleton import BOTTOM_RATE, CODE_RATIO
 from .config import TokenizerConfig
-from .quantize import code_usage, make_quantizer
+from .quantize import Quantizer, code_usage, make_quantizer
 
 __all__ = ["MotionVQVAE", "reconstruction_loss"]
 
@@ -130,6 +130,36 @@ def reconstruction_loss(target: torch.Tensor, pred: torch.Tensor, alpha: float,
     return loss
 
 
+class DetailPredictor(nn.Module):
+    """The detail codes of a code sequence that has none (a generated one), from its ids.
+
+    Detail l of a slot is predicted from the top code vector above it and the bottom code
+    vector plus the details 1..l-1 chosen so far, over a window of neighbouring slots
+    (1-D convs, dilations 1, 3, 9: 27 slots = 1.8 s): ``logits(q_top, q_partial, l)`` ->
+    (B, T/4, K_detail). Trained by cross-entropy on the encoder's details of the training
+    clips (teacher forcing); :meth:`MotionVQVAE.predict_details` picks them greedily, layer
+    by layer, as MoMask's residual transformer does for its residual layers.
+    """
+
+    def __init__(self, code_dim: int, channels: int, layers: int, num_codes: int,
+                 top: bool = True) -> None:
+        super().__init__()
+        self.top = top
+        c_in = 2 * code_dim if top else code_dim
+        self.inp = nn.Conv1d(c_in, channels, 3, padding=1)
+        self.layer = nn.Embedding(layers, channels)
+        self.blocks = nn.Sequential(*[_ResBlock(channels, 3 ** i) for i in range(3)])
+        self.out = nn.Conv1d(channels, num_codes, 1)
+
+    def forward(self, q_top: torch.Tensor | None, q_partial: torch.Tensor,
+                layer: int) -> torch.Tensor:
+        """q_top (B, C', T/4) (upsampled; None with one level), q_partial (B, C', T/4) ->
+        logits (B, T/4, K_detail)."""
+        x = q_partial if q_top is None else torch.cat([q_top, q_partial], 1)
+        h = self.inp(x) + self.layer.weight[layer][None, :, None]
+        return self.out(F.relu(self.blocks(h))).transpose(1, 2)
+
+
 class MotionVQVAE(nn.Module):
     """The two-level motion VQ-VAE (or one level, ``config.levels == 1``).
 
@@ -182,6 +212,17 @@ class MotionVQVAE(nn.Module):
             self.dec_top_motion = _decoder(c_q, c, d, _BOTTOM_HALVINGS, cfg.depth)
             self.dec_top_vel = _decoder(c_q, c, 3, _BOTTOM_HALVINGS, cfg.depth)
             self.register_buffer("top_decoder_saved", torch.tensor(False))
+        if cfg.detail_layers:
+            # Made last, so that every module above draws the same initial weights as in a
+            # tokenizer without details. Detail l quantises what the bottom code and details
+            # 1..l-1 left of the same vector (residual VQ); the decoder reads their sum.
+            kd = cfg.k_detail or cfg.k_bottom
+            self.vq_detail = nn.ModuleList(Quantizer(kd, cd, **vq)
+                                           for _ in range(cfg.detail_layers))
+            if cfg.detail_steps:
+                self.detail_predictor = DetailPredictor(cd, c, cfg.detail_layers, kd,
+                                                        top=cfg.levels == 2)
+                self.register_buffer("detail_predictor_trained", torch.tensor(False))
 
     # -- normalisation -----------------------------------------------------------------------
     @torch.no_grad()
@@ -216,9 +257,60 @@ class MotionVQVAE(nn.Module):
         q, idx, loss = self.vq_top(self.pre_top(e_t).transpose(1, 2))
         return q.transpose(1, 2), idx, loss
 
-    def _quantise_bottom(self, e_b: torch.Tensor):
-        q, idx, loss = self.vq_bottom(self.pre_bottom(e_b).transpose(1, 2))
-        return q.transpose(1, 2), idx, loss
+    def _quantise_bottom(self, e_b: torch.Tensor, keep: torch.Tensor | None = None):
+        """Bottom codes of e_bottom (B, C, T/4): quantised (B, C', T/4) with straight-through
+        gradients, ids (B, T/4), commitment loss, and the detail codes (B, T/4, L) or None.
+        ``keep`` (B,) decodes each window with only its first ``keep`` details (training's
+        detail dropout); the codes are the same either way."""
+        z = self.pre_bottom(e_b).transpose(1, 2)
+        q, idx, loss = self.vq_bottom(z)
+        if not self.config.detail_layers:
+            return q.transpose(1, 2), idx, loss, None
+        total = q.detach()
+        rest = z - total
+        details, loss = [], [loss]
+        for layer, vq in enumerate(self.vq_detail):
+            q_l, i_l, loss_l = vq(rest)
+            q_l = q_l.detach()            # the code's value; gradients reach z straight through
+            rest = rest - q_l
+            total = total + (q_l if keep is None else q_l * (keep > layer).view(-1, 1, 1))
+            details.append(i_l)
+            loss.append(loss_l)
+        q = z + (total - z).detach()
+        return q.transpose(1, 2), idx, torch.stack(loss).sum(), torch.stack(details, -1)
+
+    @property
+    def has_detail_predictor(self) -> bool:
+        """True when the tokenizer has details and a trained predictor of them."""
+        return (bool(self.config.detail_layers) and hasattr(self, "detail_predictor")
+                and bool(self.detail_predictor_trained))
+
+    def _top_up(self, top: torch.Tensor) -> torch.Tensor | None:
+        if self.config.levels != 2:
+            return None
+        return self.vq_top.lookup(top).transpose(1, 2).repeat_interleave(CODE_RATIO, dim=2)
+
+    @torch.no_grad()
+    def predict_details(self, top: torch.Tensor, bottom: torch.Tensor) -> torch.Tensor:
+        """Detail codes (B, 4n, L) for ids top (B, n), bottom (B, 4n): the predictor's most
+        likely detail of every slot, layer by layer (each layer sees the ones before)."""
+        q_t = self._top_up(top)
+        partial = self.vq_bottom.lookup(bottom)
+        out = []
+        for layer, vq in enumerate(self.vq_detail):
+            logits = self.detail_predictor(q_t, partial.transpose(1, 2), layer)
+            d = logits.argmax(-1)
+            out.append(d)
+            partial = partial + vq.lookup(d)
+        return torch.stack(out, -1)
+
+    def detail_vectors(self, detail: torch.Tensor) -> torch.Tensor:
+        """The summed code vectors of detail codes (..., L) -> (..., C'); L may be fewer than
+        the tokenizer's (the first L details)."""
+        out = 0
+        for layer in range(detail.shape[-1]):
+            out = out + self.vq_detail[layer].lookup(detail[..., layer])
+        return out
 
     def _decode_q(self, q_t: torch.Tensor | None,
                   q_b: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -235,18 +327,23 @@ class MotionVQVAE(nn.Module):
         return dec_m(q_b).transpose(1, 2), dec_v(q_b).transpose(1, 2)
 
     @torch.no_grad()
-    def encode(self, rel: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Root-relative joints (B, T, 3J), T % 16 == 0 -> top (B, T/16), bottom (B, T/4) codes.
+    def encode(self, rel: torch.Tensor, details: bool = False):
+        """Root-relative joints (B, T, 3J), T % 16 == 0 -> top (B, T/16), bottom (B, T/4) codes,
+        and with ``details`` also the detail codes (B, T/4, L) (L = 0 without details).
         With one level the top codes are all 0."""
         m = (rel - self.mean) / self.std
         e_b, e_t = self._features(m)
-        _, b_idx, _ = self._quantise_bottom(e_b)
+        _, b_idx, _, d_idx = self._quantise_bottom(e_b)
         if e_t is None:
             t_idx = torch.zeros(b_idx.shape[0], b_idx.shape[1] // CODE_RATIO, dtype=torch.long,
                                 device=b_idx.device)
         else:
             _, t_idx, _ = self._quantise_top(e_t)
-        return t_idx, b_idx
+        if not details:
+            return t_idx, b_idx
+        if d_idx is None:
+            d_idx = torch.zeros(*b_idx.shape, 0, dtype=torch.long, device=b_idx.device)
+        return t_idx, b_idx, d_idx
 
     @torch.no_grad()
     def features(self, rel: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
@@ -263,9 +360,15 @@ class MotionVQVAE(nn.Module):
         return z_t, z_b
 
     @torch.no_grad()
-    def decode(self, top: torch.Tensor, bottom: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Codes top (B, n), bottom (B, 4n) -> rel (B, 16n, 3J) metres, velocity (B, 16n, 3) m/s."""
-        q_b = self.vq_bottom.lookup(bottom).transpose(1, 2)
+    def decode(self, top: torch.Tensor, bottom: torch.Tensor,
+               detail: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Codes top (B, n), bottom (B, 4n) and optionally detail codes (B, 4n, L' <= L) ->
+        rel (B, 16n, 3J) metres, velocity (B, 16n, 3) m/s. Without ``detail`` the bottom codes
+        alone are decoded (what detail dropout trains the decoder for)."""
+        q_b = self.vq_bottom.lookup(bottom)
+        if detail is not None and detail.shape[-1]:
+            q_b = q_b + self.detail_vectors(detail)
+        q_b = q_b.transpose(1, 2)
         q_t = self.vq_top.lookup(top).transpose(1, 2) if self.config.levels == 2 else None
         return self.denormalise(*self._decode_q(q_t, q_b))
 
@@ -280,9 +383,21 @@ class MotionVQVAE(nn.Module):
         """Choose what trains: ``'top'`` (E1, E2, top codebook, and the decoders fed the
         top codes alone) or ``'bottom'`` (bottom codebook and the decoders; with one level,
         or with ``config.stage2_encoder``, also E1)."""
-        if stage not in ("top", "bottom"):
-            raise ValueError(f"stage must be 'top' or 'bottom', got {stage!r}")
+        if stage not in ("top", "bottom", "detail"):
+            raise ValueError(f"stage must be 'top', 'bottom' or 'detail', got {stage!r}")
+        if stage == "detail" and not hasattr(self, "detail_predictor"):
+            raise ValueError("this tokenizer has no detail predictor to train "
+                             "(detail_layers and detail_steps)")
         two = self.config.levels == 2
+        if stage == "detail":
+            for p in self.parameters():
+                p.requires_grad_(False)
+            for p in self.detail_predictor.parameters():
+                p.requires_grad_(True)
+            for vq in self.quantizers():
+                vq.frozen = True
+            self.detail_predictor_trained.fill_(True)
+            return
         if stage == "top" and not two:
             raise ValueError("a single-level tokenizer has no top stage")
         top_parts = [self.enc_bottom, self.enc_top, self.pre_top, self.vq_top,
@@ -290,6 +405,10 @@ class MotionVQVAE(nn.Module):
         for p in self.parameters():
             p.requires_grad_(False)
         bottom_parts = [self.pre_bottom, self.vq_bottom, self.dec_motion, self.dec_vel]
+        if self.config.detail_layers:
+            bottom_parts.append(self.vq_detail)
+            for vq in self.vq_detail:
+                vq.frozen = stage != "bottom"
         if not two or self.config.stage2_encoder:
             bottom_parts.append(self.enc_bottom)
         train = top_parts if stage == "top" else bottom_parts
@@ -305,13 +424,40 @@ class MotionVQVAE(nn.Module):
                     self.top_decoder_saved.fill_(True)
         self.vq_bottom.frozen = stage != "bottom"
 
+    def quantizers(self) -> list[nn.Module]:
+        """Every quantiser of the model (top, bottom, details)."""
+        out = [self.vq_bottom] + ([self.vq_top] if self.config.levels == 2 else [])
+        return out + (list(self.vq_detail) if self.config.detail_layers else [])
+
+    def _detail_loss(self, m: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """Stage 3: cross-entropy of the detail predictor on the encoder's own details."""
+        with torch.no_grad():
+            e_b, e_t = self._features(m)
+            top = self._quantise_top(e_t)[1] if e_t is not None else None
+            _, bottom, _, detail = self._quantise_bottom(e_b)
+            q_t = None if top is None else self._top_up(top)
+            partial = self.vq_bottom.lookup(bottom)
+        losses, hits = [], []
+        for layer, vq in enumerate(self.vq_detail):
+            logits = self.detail_predictor(q_t, partial.transpose(1, 2), layer)
+            target = detail[..., layer]
+            losses.append(F.cross_entropy(logits.reshape(-1, logits.shape[-1]),
+                                          target.reshape(-1)))
+            hits.append((logits.argmax(-1) == target).float().mean())
+            partial = partial + vq.lookup(target)
+        loss = torch.stack(losses).mean()
+        return loss, {"loss": loss.detach(), "accuracy": torch.stack(hits).mean().detach()}
+
     def loss(self, rel: torch.Tensor, vel: torch.Tensor, stage: str) -> tuple[torch.Tensor, dict]:
-        """Training loss of one stage (eq. 2-3) on rel (B, T, 3J) metres and vel (B, T, 3) m/s.
+        """Training loss of one stage (eq. 2-3) on rel (B, T, 3J) metres and vel (B, T, 3) m/s;
+        stage ``'detail'``: the detail predictor's cross-entropy.
 
         Returns the scalar loss and a dict of detached parts for logging.
         """
         cfg = self.config
         m, v = self.normalise(rel, vel)
+        if stage == "detail":
+            return self._detail_loss(m)
         if stage == "top":
             e_b, e_t = self._features(m)
             q_t, idx, vq_loss = self._quantise_top(e_t)
@@ -329,7 +475,16 @@ class MotionVQVAE(nn.Module):
             else:
                 e_b, _ = self._features(m)
                 q_t = None
-            q_b, idx, vq_loss = self._quantise_bottom(e_b)
+            keep = None
+            if cfg.detail_layers and self.training and cfg.detail_dropout:
+                # detail dropout (SoundStream's quantiser dropout): some windows decode with
+                # only their first n details, n uniform in 0..L, so the bottom codes alone
+                # (and any first few details) decode to motion too
+                n = len(e_b)
+                drop = torch.rand(n, device=e_b.device) < cfg.detail_dropout
+                fewer = torch.randint(0, cfg.detail_layers + 1, (n,), device=e_b.device)
+                keep = torch.where(drop, fewer, torch.full_like(fewer, cfg.detail_layers))
+            q_b, idx, vq_loss, _ = self._quantise_bottom(e_b, keep)
             m_hat, v_hat = self._decode_q(q_t, q_b)
             k = cfg.k_bottom
         rec = reconstruction_loss(m, m_hat, cfg.alpha, cfg.beta, cfg.rec_loss)

@@ -92,6 +92,22 @@ class Tokenizer:
     def fps(self) -> int:
         return self.config.fps
 
+    @property
+    def detail_layers(self) -> int:
+        """L, the detail codes every bottom code carries (0: none; docs/tokenizer.md)."""
+        return self.config.detail_layers
+
+    @property
+    def k_detail(self) -> int:
+        """Codes per detail codebook (0 without details)."""
+        return (self.config.k_detail or self.config.k_bottom) if self.detail_layers else 0
+
+    @property
+    def predicts_details(self) -> bool:
+        """True when code sequences without details (generated ones) are decoded with the
+        details its trained predictor gives them; otherwise from the ids alone."""
+        return self.model.has_detail_predictor
+
     def __repr__(self) -> str:
         c = self.config
 
@@ -100,8 +116,9 @@ class Tokenizer:
             if g == 1 or n == 1:
                 return str(n)
             return f"{n} ({g} x {round(n ** (1 / g))} {c.group_mode})"
+        details = f", details={c.detail_layers} x {self.k_detail}" if c.detail_layers else ""
         return (f"Tokenizer({c.name!r}, levels={c.levels}, C={c.channels}, "
-                f"K_top={k('top', self.k_top)}, K_bottom={k('bottom', c.k_bottom)})")
+                f"K_top={k('top', self.k_top)}, K_bottom={k('bottom', c.k_bottom)}{details})")
 
     def _device(self) -> torch.device:
         return self.model.mean.device
@@ -118,28 +135,33 @@ class Tokenizer:
                               f"least {TOP_RATE}")
         return arr
 
-    def encode(self, joints: Any, name: str = "joints") -> tuple[np.ndarray, np.ndarray]:
+    def encode(self, joints: Any, name: str = "joints", details: bool = False) -> tuple:
         """Codes of one clip.
 
         Parameters
         ----------
         joints : np.ndarray [shape=(T, 24, 3)] or Dance
             Joint positions, metres, 60 fps, T >= 16.
+        details : bool
+            Also return the detail codes (``config.detail_layers``; (m, 0) without details).
 
         Returns
         -------
         top_codes : np.ndarray [shape=(ceil(T/16),)], int64
         bottom_codes : np.ndarray [shape=(ceil(T/4),)], int64
+        detail_codes : np.ndarray [shape=(ceil(T/4), L)], int64
+            Only with ``details``: pass them to :meth:`decode` to get the whole
+            reconstruction.
 
         Raises
         ------
         MotionError
             Wrong joint count, NaN/inf, or fewer than 16 frames.
         """
-        return self.encode_many([joints], names=[name])[0]
+        return self.encode_many([joints], names=[name], details=details)[0]
 
     def encode_many(self, clips: Sequence[Any], names: Sequence[str] | None = None,
-                    batch_size: int = 64) -> list[tuple[np.ndarray, np.ndarray]]:
+                    batch_size: int = 64, details: bool = False) -> list[tuple]:
         """:meth:`encode` for many clips, batched; clips of equal padded length share a batch,
         so every clip gets exactly the codes :meth:`encode` gives it alone."""
         names = list(names) if names is not None else [f"clip {i}" for i in range(len(clips))]
@@ -156,11 +178,14 @@ class Tokenizer:
                 chunk = members[s:s + batch_size]
                 x = torch.as_tensor(np.stack([_pad_to(rels[i], t_pad) for i in chunk]),
                                     device=self._device())
-                top, bottom = self.model.encode(x)
-                for i, t, b in zip(chunk, top.cpu().numpy(), bottom.cpu().numpy()):
+                top, bottom, detail = self.model.encode(x, details=True)
+                for i, t, b, d in zip(chunk, top.cpu().numpy(), bottom.cpu().numpy(),
+                                      detail.cpu().numpy()):
                     T = len(rels[i])
                     out[i] = (t[:-(-T // TOP_RATE)].astype(np.int64),
                               b[:-(-T // BOTTOM_RATE)].astype(np.int64))
+                    if details:
+                        out[i] += (d[:-(-T // BOTTOM_RATE)].astype(np.int64),)
         return out
 
     def features(self, joints: Any, name: str = "joints") -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +229,8 @@ class Tokenizer:
         return z_top[0, :n_top].cpu().numpy(), bottom
 
     # -- decode ------------------------------------------------------------------------------
-    def _check_codes(self, top: Any, bottom: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _check_codes(self, top: Any, bottom: Any, detail: Any = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         top = np.asarray(top).astype(np.int64, casting="unsafe").ravel()
         bottom = np.asarray(bottom).astype(np.int64, casting="unsafe").ravel()
         if len(bottom) == 0:
@@ -217,10 +243,33 @@ class Tokenizer:
             if c.min() < 0 or c.max() >= k:
                 raise ValueError(f"decode: {name} codes must be in 0..{k - 1}, got "
                                  f"{c.min()}..{c.max()}")
-        return top, bottom
+        if detail is not None:
+            detail = np.asarray(detail).astype(np.int64, casting="unsafe")
+            if detail.ndim != 2 or len(detail) != len(bottom) \
+                    or detail.shape[1] > self.detail_layers:
+                raise ValueError(f"decode: detail codes must be (bottom codes, L <= "
+                                 f"{self.detail_layers}) = ({len(bottom)}, ...), got shape "
+                                 f"{detail.shape}")
+            if detail.size and (detail.min() < 0 or detail.max() >= self.k_detail):
+                raise ValueError(f"decode: detail codes must be in 0..{self.k_detail - 1}, "
+                                 f"got {detail.min()}..{detail.max()}")
+        return top, bottom, detail
+
+    def _details_for(self, top: np.ndarray, bottom: np.ndarray,
+                     detail: np.ndarray | None) -> np.ndarray | None:
+        """The details a decode uses: the given ones, else the predictor's (when it has
+        one), else none (the ids alone). ``bottom`` padded to 4 x len(top)."""
+        if detail is not None:
+            return _pad_to(detail, len(bottom)) if len(detail) else None
+        if not self.predicts_details:
+            return None
+        dev = self._device()
+        pred = self.model.predict_details(torch.as_tensor(top[None], device=dev),
+                                          torch.as_tensor(bottom[None], device=dev))
+        return pred[0].cpu().numpy()
 
     def decode(self, top_codes: Any, bottom_codes: Any, start: np.ndarray | None = None,
-               n_frames: int | None = None) -> np.ndarray:
+               n_frames: int | None = None, detail_codes: Any = None) -> np.ndarray:
         """Joints of one code sequence.
 
         Parameters
@@ -232,35 +281,53 @@ class Tokenizer:
             and the dance is lifted so its lowest joint touches the floor (y = 0).
         n_frames : int, optional
             Frames to return (at most 16n); default 4m.
+        detail_codes : array-like [shape=(m, L')], int, optional
+            The detail codes :meth:`encode` gives with ``details=True`` (the first L' <= L
+            of them; (m, 0): the ids alone). Omitted: those of the trained detail predictor
+            (:attr:`predicts_details`), else the ids alone.
 
         Returns
         -------
         np.ndarray [shape=(T, 24, 3)], float32
             Joints, metres; the root path is integrated from the velocity decoder.
         """
-        return self.decode_many([(top_codes, bottom_codes)], starts=[start],
-                                n_frames=[n_frames])[0]
+        codes = (top_codes, bottom_codes) if detail_codes is None else \
+            (top_codes, bottom_codes, detail_codes)
+        return self.decode_many([codes], starts=[start], n_frames=[n_frames])[0]
 
     def decode_many(self, codes: Sequence[tuple[Any, Any]], starts: Sequence[Any] | None = None,
                     n_frames: Sequence[int | None] | None = None,
                     batch_size: int = 64) -> list[np.ndarray]:
-        """:meth:`decode` for many code sequences, batched by length."""
-        codes = [self._check_codes(t, b) for t, b in codes]
+        """:meth:`decode` for many code sequences, batched by length; each is
+        ``(top, bottom)`` or ``(top, bottom, detail)`` (as :meth:`encode_many` gives them)."""
+        codes = [self._check_codes(*c) for c in codes]
         starts = list(starts) if starts is not None else [None] * len(codes)
         n_frames = list(n_frames) if n_frames is not None else [None] * len(codes)
         out: list[Any] = [None] * len(codes)
         groups: dict[int, list[int]] = {}
-        for i, (t, _) in enumerate(codes):
-            groups.setdefault(len(t), []).append(i)
+        for i, c in enumerate(codes):
+            groups.setdefault(len(c[0]), []).append(i)
         for n_top, members in groups.items():
             for s in range(0, len(members), batch_size):
                 chunk = members[s:s + batch_size]
                 dev = self._device()
                 top = torch.as_tensor(np.stack([codes[i][0] for i in chunk]), device=dev)
-                bottom = torch.as_tensor(np.stack([_pad_to(codes[i][1], CODE_RATIO * n_top)
-                                                   for i in chunk]),
-                                         device=dev)
-                rel, vel = self.model.decode(top, bottom)
+                padded = [_pad_to(codes[i][1], CODE_RATIO * n_top) for i in chunk]
+                bottom = torch.as_tensor(np.stack(padded), device=dev)
+                dets = [self._details_for(codes[i][0], b, codes[i][2])
+                        for i, b in zip(chunk, padded)]
+                widths = {None if d is None else d.shape[1] for d in dets}
+                if len(widths) == 1:
+                    detail = None if dets[0] is None else torch.as_tensor(np.stack(dets),
+                                                                           device=dev)
+                    rel, vel = self.model.decode(top, bottom, detail)
+                else:  # mixed detail widths in one batch: decode one by one
+                    parts = [self.model.decode(top[j:j + 1], bottom[j:j + 1],
+                                               None if d is None else
+                                               torch.as_tensor(d[None], device=dev))
+                             for j, d in enumerate(dets)]
+                    rel = torch.cat([p[0] for p in parts])
+                    vel = torch.cat([p[1] for p in parts])
                 for i, r, v in zip(chunk, rel.cpu().numpy(), vel.cpu().numpy()):
                     T = n_frames[i] or BOTTOM_RATE * len(codes[i][1])
                     if not 1 <= T <= len(r):
@@ -271,7 +338,7 @@ class Tokenizer:
     @torch.no_grad()
     def decode_chunked(self, top_codes: Any, bottom_codes: Any, start: np.ndarray | None = None,
                        n_frames: int | None = None, chunk_top: int = 256,
-                       margin_top: int = 8) -> np.ndarray:
+                       margin_top: int = 8, detail_codes: Any = None) -> np.ndarray:
         """:meth:`decode` for a code sequence of any length, with bounded memory.
 
         The decoders are convolutional, so the sequence is decoded in chunks of ``chunk_top``
@@ -296,6 +363,9 @@ class Tokenizer:
             the bundled tokenizer a margin of 1 already gives the one-piece joints to float32
             rounding (< 4e-6 m over an hour; 0 leaves seams of 16-32 cm; docs/tokenizer.md);
             8 leaves room for the wider reach of deeper decoders.
+        detail_codes : array-like [shape=(m, L')], int, optional
+            As :meth:`decode`: omitted, the predictor's details (predicted chunk by chunk
+            with the same margins) or none.
 
         Returns
         -------
@@ -308,7 +378,7 @@ class Tokenizer:
             Codes outside the codebooks, top and bottom codes of mismatched lengths, or
             ``n_frames``, ``chunk_top``, ``margin_top`` out of range.
         """
-        top, bottom = self._check_codes(top_codes, bottom_codes)
+        top, bottom, detail = self._check_codes(top_codes, bottom_codes, detail_codes)
         if chunk_top < 1 or margin_top < 0:
             raise ValueError(f"decode_chunked: need chunk_top >= 1 and margin_top >= 0, got "
                              f"{chunk_top} and {margin_top}")
@@ -318,14 +388,19 @@ class Tokenizer:
             raise ValueError(f"decode_chunked: n_frames must be in 1..{TOP_RATE * n_top}, "
                              f"got {T}")
         bottom = _pad_to(bottom, CODE_RATIO * n_top)
+        if detail is not None:
+            detail = _pad_to(detail, CODE_RATIO * n_top)
         dev = self._device()
         rel_parts, vel_parts = [], []
         for a in range(0, n_top, chunk_top):
             b = min(n_top, a + chunk_top)
             lo, hi = max(0, a - margin_top), min(n_top, b + margin_top)
+            t_c, b_c = top[lo:hi], bottom[CODE_RATIO * lo:CODE_RATIO * hi]
+            d_c = self._details_for(t_c, b_c, None if detail is None
+                                    else detail[CODE_RATIO * lo:CODE_RATIO * hi])
             rel, vel = self.model.decode(
-                torch.as_tensor(top[lo:hi][None], device=dev),
-                torch.as_tensor(bottom[CODE_RATIO * lo:CODE_RATIO * hi][None], device=dev))
+                torch.as_tensor(t_c[None], device=dev), torch.as_tensor(b_c[None], device=dev),
+                None if d_c is None else torch.as_tensor(d_c[None], device=dev))
             keep = slice(TOP_RATE * (a - lo), TOP_RATE * (b - lo))  # the chunk without margins
             rel_parts.append(rel[0, keep].cpu().numpy())
             vel_parts.append(vel[0, keep].cpu().numpy())
@@ -378,17 +453,21 @@ class Tokenizer:
     def reconstruct(self, joints: Any) -> np.ndarray:
         """Encode then decode a clip, starting from its own first root position."""
         arr = self._prepare(joints, "joints")
-        top, bottom = self.encode(arr)
-        return self.decode(top, bottom, start=arr[0, 0], n_frames=len(arr))
+        top, bottom, detail = self.encode(arr, details=True)
+        return self.decode(top, bottom, start=arr[0, 0], n_frames=len(arr), detail_codes=detail)
 
-    def root_velocity(self, top_codes: Any, bottom_codes: Any) -> np.ndarray:
-        """The velocity decoder's root velocity (4m, 3), m/s, for one code sequence."""
-        top, bottom = self._check_codes(top_codes, bottom_codes)
+    def root_velocity(self, top_codes: Any, bottom_codes: Any,
+                      detail_codes: Any = None) -> np.ndarray:
+        """The velocity decoder's root velocity (4m, 3), m/s, for one code sequence
+        (details as :meth:`decode`)."""
+        top, bottom, detail = self._check_codes(top_codes, bottom_codes, detail_codes)
         n = len(top)
         dev = self._device()
+        bottom = _pad_to(bottom, CODE_RATIO * n)
+        d = self._details_for(top, bottom, detail)
         _, vel = self.model.decode(torch.as_tensor(top[None], device=dev),
-                                   torch.as_tensor(_pad_to(bottom, CODE_RATIO * n)[None],
-                                                   device=dev))
+                                   torch.as_tensor(bottom[None], device=dev),
+                                   None if d is None else torch.as_tensor(d[None], device=dev))
         return vel[0, :BOTTOM_RATE * len(bottom)].cpu().numpy()
 
     def decode_code(self, level: str, code: int, context: int | None = None) -> np.ndarray:
@@ -451,16 +530,23 @@ class Tokenizer:
         self.model.bottom_context.copy_(torch.as_tensor(pairs.argmax(1)))
 
     # -- files -------------------------------------------------------------------------------
-    def save(self, folder: str | Path, ema_state: bool = True) -> Path:
+    def save(self, folder: str | Path, ema_state: bool = True, half: bool = False) -> Path:
         """Write ``folder/tokenizer.pt`` atomically (config, statistics and weights).
 
         ``ema_state=False`` leaves out the codebooks' EMA counts and sums, which only
         training updates (encoding and decoding read the codebook itself): 11 % smaller for
         K_bottom = 1024 (the shipped salsa bundle); :meth:`load` fills them back in.
+        ``half=True`` stores the weights and codebooks (every float tensor of 1,024 values
+        or more; the statistics stay float32) as float16, half the file; :meth:`load` reads
+        them back as float32 (the shipped salsa bundle: held-out MPJPE within 0.01 cm of
+        the float32 model's, docs/real-data.md).
         """
         from .. import __version__
         state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()
                  if ema_state or not k.endswith(_EMA_KEYS)}
+        if half:
+            state = {k: v.half() if v.is_floating_point() and v.numel() >= 1024 else v
+                     for k, v in state.items()}
         return save_checkpoint(Path(folder) / CHECKPOINT_FILE, CHECKPOINT_KIND, self.config,
                                {"model": state}, {"rdkit_dance": __version__})
 
