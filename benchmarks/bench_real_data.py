@@ -182,7 +182,7 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
     "mocap,details5": ("mocap", {"detail_layers": 5}),
     "mocap,details3,K256": ("mocap", {"detail_layers": 3, "k_detail": 256}),
     "mocap,details3,dropout0.2": ("mocap", {"detail_layers": 3, "detail_dropout": 0.2}),
-    "mocap,predictor": ("mocap", {"detail_steps": 800}),
+    "mocap,predictor": ("mocap", {"detail_steps": 800, "detail_lookup": False}),
 }
 #: The rows above that keep the mocap preset's details; every other "mocap" row was measured
 #: before the preset had them and trains without (detail_layers 0), as it did then.
@@ -293,8 +293,8 @@ def ablation(name: str, corpus: Path, out: Path) -> dict:
             "groups_cm": {g: 100 * v for g, v in m["mpjpe_by_group_m"].items()},
             "unseen_test_ids": unseen_ids(out, corpus),
             "ids_only_cm": 100 * m["mpjpe_ids_only_m"] if "mpjpe_ids_only_m" in m else None,
-            "predicted_details_cm": (100 * m["mpjpe_predicted_details_m"]
-                                     if "mpjpe_predicted_details_m" in m else None),
+            "filled_details_cm": (100 * m["mpjpe_filled_details_m"]
+                                  if "mpjpe_filled_details_m" in m else None),
             "steps": m["steps"], "seconds": m["train_seconds"],
             "load": [round(load0, 1), round(os.getloadavg()[0], 1)]}
 

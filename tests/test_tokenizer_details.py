@@ -56,7 +56,8 @@ def test_details_leave_every_other_weight_as_it_was():
     assert set(plain) < set(rich)
     assert all(torch.equal(plain[k], rich[k]) for k in plain)
     extra = {k.split(".")[0] for k in set(rich) - set(plain)}
-    assert extra == {"vq_detail", "detail_predictor", "detail_predictor_trained"}
+    assert extra == {"vq_detail", "detail_predictor", "detail_predictor_trained",
+                     "detail_table_ids", "detail_table_codes"}
 
 
 def test_encode_and_decode_with_details(make_motion):
@@ -158,7 +159,7 @@ def test_train_tokenizer_with_details_writes_every_mpjpe(tmp_path):
                         progress=False, channels=16, k_top=8, k_bottom=32, detail_layers=2,
                         detail_steps=4)
     assert m["steps"] == 8 + 1     # the detail stage scaled as the rest: max(1, 4 * 8 / 2400)
-    for f in ("mpjpe_m", "mpjpe_ids_only_m", "mpjpe_predicted_details_m"):
+    for f in ("mpjpe_m", "mpjpe_ids_only_m", "mpjpe_filled_details_m"):
         assert 0 < m[f] < 1, f
     saved = json.loads((tmp_path / "tok" / "metrics.json").read_text())
     assert saved["config"]["detail_layers"] == 2
@@ -203,9 +204,46 @@ def test_shipped_salsa_tokenizer_reconstructs_held_out_takes_within_4_cm(tmp_pat
                                           group_by=r"_(\d+)_", test_groups=["07"]).parent)
     folder = samples_dir() / "bundle_salsa" / "tokenizer"
     tok = Tokenizer.load(folder)
-    assert tok.detail_layers == 4 and not tok.predicts_details
+    assert tok.detail_layers == 4 and tok.detail_source == "lookup"
     m = evaluate_tokenizer(tok, corpus.train + corpus.test)
     stored = json.loads((folder / "metrics.json").read_text())
     assert m["mpjpe_m"] <= 0.04
     assert abs(m["mpjpe_m"] - stored["mpjpe_m"]) < 5e-4        # float16 file: same figure
     assert m["mpjpe_m"] < 0.6 * m["mpjpe_ids_only_m"]
+
+
+def test_detail_table_gives_generated_codes_the_training_details(make_motion, tmp_path):
+    """set_detail_table keeps the training clips' ids and details; a sequence without details
+    then takes, slot by slot, those of a training slot with the same ids around it (5, then 3
+    slots, then the id alone), -1 for an id never seen; decode uses them; save/load keeps it."""
+    tok = _tok(make_motion, detail_layers=2)
+    clips = [make_motion(96, 1), make_motion(80, 2)]
+    assert tok.detail_source is None
+    with pytest.raises(ValueError, match="no detail table"):
+        tok.lookup_details([0, 1])
+    tok.set_detail_table(clips)
+    assert tok.detail_source == "lookup"
+    t, b, d = tok.encode(clips[0], details=True)
+    # a training clip's own ids find its own slots' contexts: details of the same contexts
+    found = tok.lookup_details(b)
+    assert found.shape == d.shape and (found >= 0).all()
+    ids = tok.model.detail_table_ids.numpy()
+    table = tok.model.detail_table_codes.numpy()
+    for i in range(2, len(b) - 2):   # whatever slot was picked shares the 5-slot context
+        rows = [r for r in range(2, len(ids) - 2) if np.array_equal(ids[r - 2:r + 3], b[i - 2:i + 3])]
+        assert any(np.array_equal(table[r], found[i]) for r in rows)
+    # an id the table never saw gets no detail (-1), and -1 decodes as the ids alone there
+    unseen = sorted(set(range(tok.k_bottom)) - set(ids.tolist()))
+    if unseen:
+        assert (tok.lookup_details(np.array([unseen[0]] * 4)) == -1).all()
+    none = np.full_like(d, -1)
+    assert np.allclose(tok.decode(t, b, detail_codes=none), tok.decode(t, b, detail_codes=d[:, :0]))
+    # decoding without details uses the table
+    assert np.array_equal(tok.decode(t, b), tok.decode(t, b, detail_codes=found))
+    with pytest.raises(ValueError, match=r"or -1: none"):
+        tok.decode(t, b, detail_codes=d - 5)
+    back = Tokenizer.load(tok.save(tmp_path / "t", half=True))
+    assert back.detail_source == "lookup"
+    assert np.array_equal(back.lookup_details(b), found)
+    with pytest.raises(ValueError, match="no detail codes to keep"):
+        _tok(make_motion).set_detail_table(clips)

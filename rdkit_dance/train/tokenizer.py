@@ -295,9 +295,10 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
         m/s²); ``per_joint_m`` (24,) the MPJPE per joint; ``mpjpe_by_group_m`` {group: metres}
         the MPJPE of each of :data:`JOINT_GROUPS`. A tokenizer with details is scored on
         its whole reconstruction (ids and details, as :meth:`~rdkit_dance.vqvae.Tokenizer.
-        reconstruct`); ``mpjpe_ids_only_m`` is then the MPJPE from the ids alone and, with a
-        detail predictor, ``mpjpe_predicted_details_m`` from the ids and the predicted
-        details (how a generated code sequence is decoded).
+        reconstruct`); ``mpjpe_ids_only_m`` is then the MPJPE from the ids alone and, when
+        the tokenizer fills in details itself (a table or a predictor,
+        ``Tokenizer.detail_source``), ``mpjpe_filled_details_m`` from the ids and the
+        details it fills in (how a generated code sequence is decoded).
 
     Raises
     ------
@@ -340,8 +341,8 @@ def evaluate_tokenizer(tokenizer: Any, clips: Sequence[Any]) -> dict:
                                    axis=-1)[:, 1:] for d, r in zip(dances, recs)]
             return float(np.concatenate(errs).mean())
         out["mpjpe_ids_only_m"] = mpjpe_of([(t, b, dc[:, :0]) for t, b, dc in codes])
-        if tokenizer.predicts_details:
-            out["mpjpe_predicted_details_m"] = mpjpe_of([(t, b) for t, b, _ in codes])
+        if tokenizer.detail_source:
+            out["mpjpe_filled_details_m"] = mpjpe_of([(t, b) for t, b, _ in codes])
     return out
 
 
@@ -448,6 +449,8 @@ def train_tokenizer(corpus_dir: str | Path, out_dir: str | Path, preset: str = "
     train_dances = [c.load_dance(fps=cfg.fps) for c in train_clips]
     train_joints = [d.joints for d in train_dances if d.n_frames >= TOP_RATE]
     tok.set_bottom_context(train_joints)
+    if getattr(cfg, "detail_lookup", False) and cfg.detail_layers:
+        tok.set_detail_table(train_joints)   # generated codes take the training details
     metrics.update(evaluate_tokenizer(tok, eval_clips))
     # Training-clip error beside the held-out one: the gap is the overfitting.
     metrics["train_mpjpe_m"] = evaluate_tokenizer(tok, train_clips)["mpjpe_m"]

@@ -219,6 +219,11 @@ class MotionVQVAE(nn.Module):
             kd = cfg.k_detail or cfg.k_bottom
             self.vq_detail = nn.ModuleList(Quantizer(kd, cd, **vq)
                                            for _ in range(cfg.detail_layers))
+            # The training clips' ids and details (Tokenizer.set_detail_table; empty until
+            # then): the details a code sequence without any gets, by its ids' context.
+            self.register_buffer("detail_table_ids", torch.zeros(0, dtype=torch.int32))
+            self.register_buffer("detail_table_codes",
+                                 torch.zeros(0, cfg.detail_layers, dtype=torch.int32))
             if cfg.detail_steps:
                 self.detail_predictor = DetailPredictor(cd, c, cfg.detail_layers, kd,
                                                         top=cfg.levels == 2)
@@ -306,10 +311,12 @@ class MotionVQVAE(nn.Module):
 
     def detail_vectors(self, detail: torch.Tensor) -> torch.Tensor:
         """The summed code vectors of detail codes (..., L) -> (..., C'); L may be fewer than
-        the tokenizer's (the first L details)."""
+        the tokenizer's (the first L details); a code of -1 adds nothing."""
         out = 0
         for layer in range(detail.shape[-1]):
-            out = out + self.vq_detail[layer].lookup(detail[..., layer])
+            d = detail[..., layer]
+            v = self.vq_detail[layer].lookup(d.clamp_min(0))
+            out = out + torch.where((d >= 0)[..., None], v, torch.zeros_like(v))  # -1: none
         return out
 
     def _decode_q(self, q_t: torch.Tensor | None,

@@ -104,9 +104,80 @@ class Tokenizer:
 
     @property
     def predicts_details(self) -> bool:
-        """True when code sequences without details (generated ones) are decoded with the
-        details its trained predictor gives them; otherwise from the ids alone."""
+        """True when the tokenizer has a trained detail predictor."""
         return self.model.has_detail_predictor
+
+    @property
+    def detail_source(self) -> str | None:
+        """Where a code sequence without details (a generated one) gets them when decoded:
+        ``'lookup'`` (the training clips' details, :meth:`set_detail_table`), ``'predictor'``
+        or None (the ids alone)."""
+        if self.detail_layers and len(self.model.detail_table_ids):
+            return "lookup"
+        return "predictor" if self.predicts_details else None
+
+    #: Context half-widths tried by :meth:`lookup_details`, widest first (5, 3, then 1 slot).
+    LOOKUP_CONTEXTS = (2, 1, 0)
+
+    @torch.no_grad()
+    def set_detail_table(self, clips: Sequence[Any]) -> None:
+        """Keep the ids and details of ``clips`` (the training clips; ``train_tokenizer``
+        calls it when ``config.detail_lookup``), in the checkpoint, for
+        :meth:`lookup_details`. An empty list removes the table."""
+        if not self.detail_layers:
+            raise ValueError("this tokenizer has no detail codes to keep")
+        ids, codes = [], []
+        for _, b, d in self.encode_many(clips, details=True):
+            ids += [b, np.array([-1])]                        # -1 separates the clips
+            codes += [d, np.full((1, self.detail_layers), -1)]
+        ids_a = np.concatenate(ids) if ids else np.zeros(0, np.int64)
+        codes_a = np.concatenate(codes) if codes else np.zeros((0, self.detail_layers), np.int64)
+        dev = self._device()
+        self.model.detail_table_ids = torch.as_tensor(ids_a, dtype=torch.int32, device=dev)
+        self.model.detail_table_codes = torch.as_tensor(codes_a, dtype=torch.int32, device=dev)
+        self._lookup_index = None
+
+    def _index(self) -> dict:
+        index = getattr(self, "_lookup_index", None)
+        if index is None:
+            ids = self.model.detail_table_ids.cpu().numpy()
+            index, found = {}, {}
+            for n in self.LOOKUP_CONTEXTS:
+                for i in range(n, len(ids) - n):
+                    win = ids[i - n:i + n + 1]
+                    if (win < 0).any():
+                        continue
+                    found.setdefault((n, win.tobytes()), []).append(i)
+            # the middle occurrence of every context: one fixed choice, the same every time
+            index = {k: v[len(v) // 2] for k, v in found.items()}
+            self._lookup_index = index
+        return index
+
+    def lookup_details(self, bottom_codes: Any) -> np.ndarray:
+        """Details for a sequence of bottom ids from the training clips' table: slot i takes
+        those of a training slot whose ids i-2..i+2 are the same, else i-1..i+1, else i alone
+        (the middle one of the training slots that match); -1 (none) for an id the table
+        never saw. (m,) -> (m, L) int64.
+
+        Raises
+        ------
+        ValueError
+            The tokenizer has no table (:meth:`set_detail_table`).
+        """
+        if self.detail_source != "lookup":
+            raise ValueError("this tokenizer has no detail table (set_detail_table)")
+        b = np.asarray(bottom_codes).astype(np.int32, casting="unsafe").ravel()
+        index, table = self._index(), self.model.detail_table_codes.cpu().numpy()
+        out = np.full((len(b), self.detail_layers), -1, np.int64)
+        for i in range(len(b)):
+            for n in self.LOOKUP_CONTEXTS:
+                if i - n < 0 or i + n >= len(b):
+                    continue
+                row = index.get((n, b[i - n:i + n + 1].tobytes()))
+                if row is not None:
+                    out[i] = table[row]
+                    break
+        return out
 
     def __repr__(self) -> str:
         c = self.config
@@ -250,9 +321,9 @@ class Tokenizer:
                 raise ValueError(f"decode: detail codes must be (bottom codes, L <= "
                                  f"{self.detail_layers}) = ({len(bottom)}, ...), got shape "
                                  f"{detail.shape}")
-            if detail.size and (detail.min() < 0 or detail.max() >= self.k_detail):
-                raise ValueError(f"decode: detail codes must be in 0..{self.k_detail - 1}, "
-                                 f"got {detail.min()}..{detail.max()}")
+            if detail.size and (detail.min() < -1 or detail.max() >= self.k_detail):
+                raise ValueError(f"decode: detail codes must be in 0..{self.k_detail - 1} "
+                                 f"(or -1: none), got {detail.min()}..{detail.max()}")
         return top, bottom, detail
 
     def _details_for(self, top: np.ndarray, bottom: np.ndarray,
@@ -261,7 +332,10 @@ class Tokenizer:
         one), else none (the ids alone). ``bottom`` padded to 4 x len(top)."""
         if detail is not None:
             return _pad_to(detail, len(bottom)) if len(detail) else None
-        if not self.predicts_details:
+        source = self.detail_source
+        if source == "lookup":
+            return self.lookup_details(bottom)
+        if source is None:
             return None
         dev = self._device()
         pred = self.model.predict_details(torch.as_tensor(top[None], device=dev),
@@ -284,7 +358,8 @@ class Tokenizer:
         detail_codes : array-like [shape=(m, L')], int, optional
             The detail codes :meth:`encode` gives with ``details=True`` (the first L' <= L
             of them; (m, 0): the ids alone). Omitted: those of the trained detail predictor
-            (:attr:`predicts_details`), else the ids alone.
+            (:attr:`detail_source`: the training clips' table or a predictor), else the
+            ids alone. A code of -1 adds no detail to its slot.
 
         Returns
         -------
@@ -566,6 +641,10 @@ class Tokenizer:
         model = MotionVQVAE(config)
         if not isinstance(state, dict) or not isinstance(state.get("model"), dict):
             raise CheckpointError(f"{file}: no model weights in the checkpoint")
+        for name in ("detail_table_ids", "detail_table_codes"):   # sized by the corpus
+            t = state["model"].get(name)
+            if hasattr(model, name) and isinstance(t, torch.Tensor):
+                setattr(model, name, torch.empty_like(t, dtype=torch.int32))
         try:
             result = model.load_state_dict(state["model"], strict=False)
         except RuntimeError as exc:  # a tensor of the wrong shape
@@ -574,7 +653,8 @@ class Tokenizer:
                                   f"({lines[1] if len(lines) > 1 else lines[0]})") from None
         # Tokenizers saved before the stage-1 decoder was kept lack only that copy: they
         # load, and decode the top codes alone with D (coarser galleries; retrain to fix).
-        optional = ("dec_top_motion.", "dec_top_vel.", "top_decoder_saved")
+        optional = ("dec_top_motion.", "dec_top_vel.", "top_decoder_saved",
+                    "detail_table_")
         missing = [k for k in result.missing_keys
                    if not k.startswith(optional) and not k.endswith(_EMA_KEYS)]
         if any(k.endswith(_EMA_KEYS) for k in result.missing_keys):
