@@ -133,7 +133,8 @@ def test_detail_stage_trains_the_predictor_and_decodes_generated_codes(make_moti
         accs.append(float(logs["accuracy"]))
     assert accs[-1] > max(accs[0], 1 / 16) and accs[-1] > 0.5
     after = model.state_dict()
-    assert all(torch.equal(after[k], v) for k, v in frozen.items() if k != "detail_predictor_trained")
+    assert all(torch.equal(after[k], v) for k, v in frozen.items()
+               if k != "detail_predictor_trained")
     model.eval()
     assert tok.predicts_details
     top, bottom, det = tok.encode(j, details=True)
@@ -230,7 +231,8 @@ def test_detail_table_gives_generated_codes_the_training_details(make_motion, tm
     ids = tok.model.detail_table_ids.numpy()
     table = tok.model.detail_table_codes.numpy()
     for i in range(2, len(b) - 2):   # whatever slot was picked shares the 5-slot context
-        rows = [r for r in range(2, len(ids) - 2) if np.array_equal(ids[r - 2:r + 3], b[i - 2:i + 3])]
+        rows = [r for r in range(2, len(ids) - 2)
+                if np.array_equal(ids[r - 2:r + 3], b[i - 2:i + 3])]
         assert any(np.array_equal(table[r], found[i]) for r in rows)
     # an id the table never saw gets no detail (-1), and -1 decodes as the ids alone there
     unseen = sorted(set(range(tok.k_bottom)) - set(ids.tolist()))

@@ -10,6 +10,9 @@ Motion becomes two streams of integer codes, and codes become motion again::
         ──from_root_relative──► joints (T,24,3)
 
 (×4 = ``BOTTOM_RATE`` and ``CODE_RATIO``, T/16 = T/``TOP_RATE``: :mod:`rdkit_dance.skeleton`.)
+With ``config.detail_layers`` L > 0 every bottom code also carries L detail codes, residual
+codes of what it left (e_q_bottom is then the sum of the code and its details); the ids stay
+the bottom codes, and stage 2 trains the detail codebooks with the bottom one.
 Training has the paper's two stages: stage 1 trains E1, E2, the top codebook and the
 decoders fed the top codes alone (the bottom half of e_q zero); stage 2 freezes the top part
 and trains the bottom codebook and the decoders D and D_v, starting from stage 1's. Loss
