@@ -7,7 +7,8 @@ codes").
 
 For the corpus's held-out (test) takes: their ids decoded alone, with their own details (the
 tokenizer's whole reconstruction) and with the details the tokenizer looks up for their ids
-(``Tokenizer.lookup_details``), each as MPJPE and FID_k over 10-s windows (hop 2.5 s) against
+(``Tokenizer.lookup_details``; a bundle without a detail table gets one here, in memory,
+from the corpus's training takes, as ``detail_lookup`` would have made it), each as MPJPE and FID_k over 10-s windows (hop 2.5 s) against
 the held-out takes' windows, next to the real training takes' windows against the same. Then
 one dance per held-out take and seed (``generate``, the k-th recording of ``--music`` cut to
 the take's length, as bench_mocap_dances.py), decoded from its ids alone and with looked-up
@@ -41,7 +42,7 @@ def main(argv=None) -> dict:
     from bench_mocap_dances import windows
     from rdkit_dance.bundle import load_bundle
     from rdkit_dance.datasets import prepare_corpus
-    from rdkit_dance.metrics import fid, kinetic_features
+    from rdkit_dance.metrics import fid, ground_stats, kinetic_features
     from rdkit_dance.pipeline import finish_joints, generate
 
     bundle = load_bundle(a.models)
@@ -53,13 +54,19 @@ def main(argv=None) -> dict:
     test = [c.load_dance(fps=60).joints for c in corpus.test]
     kw = lambda js: np.stack([kinetic_features(w) for j in js for w in windows(j)])  # noqa: E731
     k_test = kw(test)
+    def foot(js) -> float:   # contact-foot speed, m/s (bench_mocap_dances.py's figure)
+        return float(np.mean([ground_stats(j)["contact_speed"] for j in js]))
     out: dict = {"models": str(a.models), "detail_source": tok.detail_source,
-                 "FID_k_windows_real_train": fid(kw(train), k_test)}
+                 "FID_k_windows_real_train": fid(kw(train), k_test),
+                 "contact_speed_real_test": foot(test)}
 
     def finished(top, bottom, n, detail):   # as generate decodes and finishes its codes
         return finish_joints(tok.decode_chunked(top, bottom, np.zeros(3), n,
                                                 detail_codes=detail))
-    has_table = tok.detail_source == "lookup"
+    out["table"] = "the bundle's" if tok.detail_source == "lookup" else "built here"
+    if tok.detail_source != "lookup":   # in memory only: the corpus's training takes' details
+        tok.set_detail_table(train)
+    has_table = True
     ways = {"ids_alone": lambda b, d: d[:, :0], "own_details": lambda b, d: d}
     if has_table:
         ways["looked_up_details"] = lambda b, d: tok.lookup_details(b)
@@ -75,6 +82,7 @@ def main(argv=None) -> dict:
                                    "mpjpe_cm": 100 * float(np.concatenate(errs).mean())}
     songs = sorted(p for p in a.music.iterdir() if p.suffix in (".ogg", ".wav", ".mp3", ".flac"))
     gen = {"ids_alone": {}, "looked_up_details": {}} if has_table else {"ids_alone": {}}
+    feet: dict = {k: {} for k in gen}
     for s in a.seeds:
         dances = {k: [] for k in gen}
         for k, j in enumerate(test):
@@ -88,9 +96,13 @@ def main(argv=None) -> dict:
                 dances["looked_up_details"].append(d.joints)
         for k in gen:
             gen[k][s] = fid(kw(dances[k]), k_test)
+            feet[k][s] = foot(dances[k])
     for k, per_seed in gen.items():
         out[f"generated_{k}"] = {"FID_k_windows_per_seed": per_seed,
-                                 "FID_k_windows_mean": float(np.mean(list(per_seed.values())))}
+                                 "FID_k_windows_mean": float(np.mean(list(per_seed.values()))),
+                                 "contact_speed_per_seed": feet[k],
+                                 "contact_speed_ratio_mean": float(np.mean(list(
+                                     feet[k].values()))) / out["contact_speed_real_test"]}
     print(json.dumps(out, indent=1))
     if a.json:
         a.json.write_text(json.dumps(out, indent=1))

@@ -64,7 +64,8 @@ class TokenizerConfig:
     detail_lookup: bool = False   # with details: after training, keep the training clips' ids
                                   # and details; a sequence without details (generated) takes
                                   # each slot's details from a training slot of the same ids
-                                  # around it (Tokenizer.set_detail_table)
+                                  # around it (Tokenizer.set_detail_table; off in the presets:
+                                  # lower FID_k, faster contact feet, docs/tokenizer.md)
     detail_steps: int = 0         # > 0 (with details): a third stage of this many steps trains
                                   # a predictor of the details from the ids, which decodes
                                   # code sequences that come without details (generated ones)
@@ -186,8 +187,9 @@ class TokenizerConfig:
 #: code (residual, detail dropout 0.5): 6.44 -> 3.38 cm held out on the salsa (1, 2, 3, 5
 #: details: 5.09, 4.24, 3.73, 3.22 cm; 256-code details 4.02 cm at 3), the ids alone
 #: 6.66 cm; no detail predictor (its most likely details decoded the ids to 7.34 cm).
-#: Generated dances take their details from the training takes (``detail_lookup``): FID_k
-#: over 10-s windows 144 -> 126 in the mean of seeds 0-5 (docs/real-data.md).
+#: Generated codes decode from their ids alone: ``detail_lookup`` (the training takes'
+#: details by context) lowered FID_k over 10-s windows 140 -> 120 (mean of seeds 0-9) but
+#: raised the contact-foot speed 1.16x -> 1.35x the dancers' (docs/real-data.md).
 PRESETS: dict[str, TokenizerConfig] = {
     "tiny": TokenizerConfig(),
     "paper": TokenizerConfig(name="paper", channels=512, k_top=256, k_bottom=512, depth=2,
@@ -195,5 +197,5 @@ PRESETS: dict[str, TokenizerConfig] = {
                              restart_threshold=1.0, steps_top=100_000, steps_bottom=100_000),
     "mocap": TokenizerConfig(name="mocap", k_top=128, k_bottom=1024, epochs=150,
                              min_steps=2400, steps_top=2000, steps_bottom=4000,
-                             detail_layers=4, detail_lookup=True),
+                             detail_layers=4),
 }
