@@ -249,3 +249,17 @@ def test_detail_table_gives_generated_codes_the_training_details(make_motion, tm
     assert np.array_equal(back.lookup_details(b), found)
     with pytest.raises(ValueError, match="no detail codes to keep"):
         _tok(make_motion).set_detail_table(clips)
+
+
+def test_train_summary_says_what_the_ids_alone_reconstruct():
+    """`train all` prints the whole reconstruction and, for a tokenizer with details, the
+    ids alone (what a generated dance is decoded from); without details, as before."""
+    from rdkit_dance.cli.train import bundle_figures
+    tok = {"mpjpe_m": 0.034, "mpjpe_ids_only_m": 0.066, "eval_split": "test", "n_eval_clips": 6,
+           "config": {"detail_layers": 4}}
+    line = bundle_figures({"metrics": {"tokenizer": tok}})[0]
+    assert line.startswith("tokenizer: test MPJPE 3.40 cm on 6 clip(s) (with its 4 detail "
+                           "codes; the ids alone, as generated codes decode: 6.60 cm)")
+    del tok["mpjpe_ids_only_m"]
+    assert bundle_figures({"metrics": {"tokenizer": tok}})[0] == \
+        "tokenizer: test MPJPE 3.40 cm on 6 clip(s); codes used there: "

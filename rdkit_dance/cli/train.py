@@ -251,9 +251,14 @@ def bundle_figures(manifest: dict) -> list[str]:
         use = [f"{lv} {tok[k]['used']:.0%} of codes (perplexity {tok[k]['perplexity']:.0f})"
                for lv, k in (("top", "test_top_usage"), ("bottom", "test_bottom_usage"))
                if k in tok]
+        ids = ""
+        if "mpjpe_ids_only_m" in tok:   # a tokenizer with detail codes
+            n = tok.get("config", {}).get("detail_layers")
+            ids = (f" (with its {f'{n} ' if n else ''}detail codes; the ids alone, as "
+                   f"generated codes decode: {100 * tok['mpjpe_ids_only_m']:.2f} cm)")
         out.append(f"tokenizer: {tok.get('eval_split', 'test')} MPJPE "
-                   f"{100 * tok['mpjpe_m']:.2f} cm on {tok.get('n_eval_clips', '?')} clip(s); "
-                   f"codes used there: {', '.join(use)}")
+                   f"{100 * tok['mpjpe_m']:.2f} cm on {tok.get('n_eval_clips', '?')} clip(s)"
+                   f"{ids}; codes used there: {', '.join(use)}")
     interp = manifest.get("metrics", {}).get("interpolator", {})
     for lv in ("top", "bottom"):
         m = interp.get(lv, {})
