@@ -1,7 +1,7 @@
 """The VQ-VAE-2 motion tokenizer (paper section 2.1): motion <-> two streams of codes.
 
 =======================  ===================================================================
-``vqvae/config.py``      :class:`TokenizerConfig` and its :data:`PRESETS` (``tiny``, ``paper``)
+``vqvae/config.py``      :class:`TokenizerConfig` and its :data:`PRESETS` (``tiny``, ``mocap``, ``paper``)
 ``vqvae/quantize.py``    :class:`Quantizer` (eq. 1, EMA, dead-code restarts),
                          :class:`ProductQuantizer`, :class:`ResidualQuantizer` (G codebooks,
                          one id), :func:`code_usage`
@@ -9,6 +9,8 @@
                          :class:`MotionVQVAE`
 ``vqvae/tokenizer.py``   :class:`Tokenizer`: encode, features, decode, chunked decode,
                          galleries, save/load
+``vqvae/details.py``     detail codes at decode: the check of given ones, the training
+                         clips' table and the lookup that fills missing ones in
 =======================  ===================================================================
 
 The rest of the package speaks to :class:`Tokenizer` only. Its training recipe is

@@ -26,6 +26,7 @@ from ..checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..motion import Dance, MotionError, from_root_relative, validate_joints
 from ..skeleton import BOTTOM_RATE, CODE_RATIO, TOP_RATE
 from .config import TokenizerConfig
+from . import details as detail_lib
 from .network import MotionVQVAE
 from .quantize import code_usage
 
@@ -110,74 +111,18 @@ class Tokenizer:
     @property
     def detail_source(self) -> str | None:
         """Where a code sequence without details (a generated one) gets them when decoded:
-        ``'lookup'`` (the training clips' details, :meth:`set_detail_table`), ``'predictor'``
-        or None (the ids alone)."""
-        if self.detail_layers and len(self.model.detail_table_ids):
-            return "lookup"
-        return "predictor" if self.predicts_details else None
+        ``'lookup'`` (:meth:`set_detail_table`), ``'predictor'`` or None (the ids alone)."""
+        return detail_lib.source(self)
 
-    #: Context half-widths tried by :meth:`lookup_details`, widest first (5, 3, then 1 slot).
-    LOOKUP_CONTEXTS = (2, 1, 0)
-
-    @torch.no_grad()
     def set_detail_table(self, clips: Sequence[Any]) -> None:
-        """Keep the ids and details of ``clips`` (the training clips; ``train_tokenizer``
-        calls it when ``config.detail_lookup``), in the checkpoint, for
-        :meth:`lookup_details`. An empty list removes the table."""
-        if not self.detail_layers:
-            raise ValueError("this tokenizer has no detail codes to keep")
-        ids, codes = [], []
-        for _, b, d in self.encode_many(clips, details=True):
-            ids += [b, np.array([-1])]                        # -1 separates the clips
-            codes += [d, np.full((1, self.detail_layers), -1)]
-        ids_a = np.concatenate(ids) if ids else np.zeros(0, np.int64)
-        codes_a = np.concatenate(codes) if codes else np.zeros((0, self.detail_layers), np.int64)
-        dev = self._device()
-        self.model.detail_table_ids = torch.as_tensor(ids_a, dtype=torch.int32, device=dev)
-        self.model.detail_table_codes = torch.as_tensor(codes_a, dtype=torch.int32, device=dev)
-        self._lookup_index = None
-
-    def _index(self) -> dict:
-        index = getattr(self, "_lookup_index", None)
-        if index is None:
-            ids = self.model.detail_table_ids.cpu().numpy()
-            index, found = {}, {}
-            for n in self.LOOKUP_CONTEXTS:
-                for i in range(n, len(ids) - n):
-                    win = ids[i - n:i + n + 1]
-                    if (win < 0).any():
-                        continue
-                    found.setdefault((n, win.tobytes()), []).append(i)
-            # the middle occurrence of every context: one fixed choice, the same every time
-            index = {k: v[len(v) // 2] for k, v in found.items()}
-            self._lookup_index = index
-        return index
+        """Keep the ids and details of ``clips`` (the training clips) in the checkpoint for
+        :meth:`lookup_details` (:func:`rdkit_dance.vqvae.details.set_table`)."""
+        detail_lib.set_table(self, clips)
 
     def lookup_details(self, bottom_codes: Any) -> np.ndarray:
-        """Details for a sequence of bottom ids from the training clips' table: slot i takes
-        those of a training slot whose ids i-2..i+2 are the same, else i-1..i+1, else i alone
-        (the middle one of the training slots that match); -1 (none) for an id the table
-        never saw. (m,) -> (m, L) int64.
-
-        Raises
-        ------
-        ValueError
-            The tokenizer has no table (:meth:`set_detail_table`).
-        """
-        if self.detail_source != "lookup":
-            raise ValueError("this tokenizer has no detail table (set_detail_table)")
-        b = np.asarray(bottom_codes).astype(np.int32, casting="unsafe").ravel()
-        index, table = self._index(), self.model.detail_table_codes.cpu().numpy()
-        out = np.full((len(b), self.detail_layers), -1, np.int64)
-        for i in range(len(b)):
-            for n in self.LOOKUP_CONTEXTS:
-                if i - n < 0 or i + n >= len(b):
-                    continue
-                row = index.get((n, b[i - n:i + n + 1].tobytes()))
-                if row is not None:
-                    out[i] = table[row]
-                    break
-        return out
+        """Details (m, L) for bottom ids (m,) from the training clips' table, by the ids
+        around each slot; -1: none (:func:`rdkit_dance.vqvae.details.lookup_for`)."""
+        return detail_lib.lookup_for(self, bottom_codes)
 
     def __repr__(self) -> str:
         c = self.config
@@ -221,8 +166,7 @@ class Tokenizer:
         top_codes : np.ndarray [shape=(ceil(T/16),)], int64
         bottom_codes : np.ndarray [shape=(ceil(T/4),)], int64
         detail_codes : np.ndarray [shape=(ceil(T/4), L)], int64
-            Only with ``details``: pass them to :meth:`decode` to get the whole
-            reconstruction.
+            Only with ``details``: for :meth:`decode`, the whole reconstruction.
 
         Raises
         ------
@@ -315,32 +259,14 @@ class Tokenizer:
                 raise ValueError(f"decode: {name} codes must be in 0..{k - 1}, got "
                                  f"{c.min()}..{c.max()}")
         if detail is not None:
-            detail = np.asarray(detail).astype(np.int64, casting="unsafe")
-            if detail.ndim != 2 or len(detail) != len(bottom) \
-                    or detail.shape[1] > self.detail_layers:
-                raise ValueError(f"decode: detail codes must be (bottom codes, L <= "
-                                 f"{self.detail_layers}) = ({len(bottom)}, ...), got shape "
-                                 f"{detail.shape}")
-            if detail.size and (detail.min() < -1 or detail.max() >= self.k_detail):
-                raise ValueError(f"decode: detail codes must be in 0..{self.k_detail - 1} "
-                                 f"(or -1: none), got {detail.min()}..{detail.max()}")
+            detail = detail_lib.check_codes(detail, len(bottom), self.detail_layers, self.k_detail)
         return top, bottom, detail
 
     def _details_for(self, top: np.ndarray, bottom: np.ndarray,
                      detail: np.ndarray | None) -> np.ndarray | None:
-        """The details a decode uses: the given ones, else the predictor's (when it has
-        one), else none (the ids alone). ``bottom`` padded to 4 x len(top)."""
-        if detail is not None:
+        if detail is not None:   # given (bottom is padded to 4 x len(top))
             return _pad_to(detail, len(bottom)) if len(detail) else None
-        source = self.detail_source
-        if source == "lookup":
-            return self.lookup_details(bottom)
-        if source is None:
-            return None
-        dev = self._device()
-        pred = self.model.predict_details(torch.as_tensor(top[None], device=dev),
-                                          torch.as_tensor(bottom[None], device=dev))
-        return pred[0].cpu().numpy()
+        return detail_lib.fill(self, top, bottom)
 
     def decode(self, top_codes: Any, bottom_codes: Any, start: np.ndarray | None = None,
                n_frames: int | None = None, detail_codes: Any = None) -> np.ndarray:
@@ -356,10 +282,8 @@ class Tokenizer:
         n_frames : int, optional
             Frames to return (at most 16n); default 4m.
         detail_codes : array-like [shape=(m, L')], int, optional
-            The detail codes :meth:`encode` gives with ``details=True`` (the first L' <= L
-            of them; (m, 0): the ids alone). Omitted: those of the trained detail predictor
-            (:attr:`detail_source`: the training clips' table or a predictor), else the
-            ids alone. A code of -1 adds no detail to its slot.
+            From :meth:`encode` with ``details=True`` (the first L' <= L; (m, 0) or -1: none).
+            Omitted: those :attr:`detail_source` fills in, else the ids alone.
 
         Returns
         -------
@@ -380,9 +304,9 @@ class Tokenizer:
         n_frames = list(n_frames) if n_frames is not None else [None] * len(codes)
         out: list[Any] = [None] * len(codes)
         groups: dict[int, list[int]] = {}
-        for i, c in enumerate(codes):
-            groups.setdefault(len(c[0]), []).append(i)
-        for n_top, members in groups.items():
+        for i, c in enumerate(codes):   # one batch: one length, and details given or not
+            groups.setdefault((len(c[0]), None if c[2] is None else c[2].shape[1]), []).append(i)
+        for (n_top, _), members in groups.items():
             for s in range(0, len(members), batch_size):
                 chunk = members[s:s + batch_size]
                 dev = self._device()
@@ -391,18 +315,8 @@ class Tokenizer:
                 bottom = torch.as_tensor(np.stack(padded), device=dev)
                 dets = [self._details_for(codes[i][0], b, codes[i][2])
                         for i, b in zip(chunk, padded)]
-                widths = {None if d is None else d.shape[1] for d in dets}
-                if len(widths) == 1:
-                    detail = None if dets[0] is None else torch.as_tensor(np.stack(dets),
-                                                                           device=dev)
-                    rel, vel = self.model.decode(top, bottom, detail)
-                else:  # mixed detail widths in one batch: decode one by one
-                    parts = [self.model.decode(top[j:j + 1], bottom[j:j + 1],
-                                               None if d is None else
-                                               torch.as_tensor(d[None], device=dev))
-                             for j, d in enumerate(dets)]
-                    rel = torch.cat([p[0] for p in parts])
-                    vel = torch.cat([p[1] for p in parts])
+                detail = None if dets[0] is None else torch.as_tensor(np.stack(dets), device=dev)
+                rel, vel = self.model.decode(top, bottom, detail)
                 for i, r, v in zip(chunk, rel.cpu().numpy(), vel.cpu().numpy()):
                     T = n_frames[i] or BOTTOM_RATE * len(codes[i][1])
                     if not 1 <= T <= len(r):
@@ -439,8 +353,7 @@ class Tokenizer:
             rounding (< 4e-6 m over an hour; 0 leaves seams of 16-32 cm; docs/tokenizer.md);
             8 leaves room for the wider reach of deeper decoders.
         detail_codes : array-like [shape=(m, L')], int, optional
-            As :meth:`decode`: omitted, the predictor's details (predicted chunk by chunk
-            with the same margins) or none.
+            As :meth:`decode` (filled in chunk by chunk, with the same margins).
 
         Returns
         -------
@@ -611,10 +524,9 @@ class Tokenizer:
         ``ema_state=False`` leaves out the codebooks' EMA counts and sums, which only
         training updates (encoding and decoding read the codebook itself): 11 % smaller for
         K_bottom = 1024 (the shipped salsa bundle); :meth:`load` fills them back in.
-        ``half=True`` stores the weights and codebooks (every float tensor of 1,024 values
-        or more; the statistics stay float32) as float16, half the file; :meth:`load` reads
-        them back as float32 (the shipped salsa bundle: held-out MPJPE within 0.01 cm of
-        the float32 model's, docs/real-data.md).
+        ``half=True`` stores every float tensor of 1,024 values or more (weights, codebooks)
+        as float16: half the file; :meth:`load` reads them back as float32 (the shipped salsa
+        bundle's held-out MPJPE moves by less than 0.05 cm, tests/test_tokenizer_details.py).
         """
         from .. import __version__
         state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()
