@@ -12,7 +12,10 @@ person) its own kernel, so sessions never share state. :func:`serve`:
   URL it prints (on a network, that token is the only key);
 - passes the settings to the kernels in one environment variable
   (:data:`CONFIG_ENV`, a JSON file of the run folder), read by :func:`page_from_config`;
-- on Ctrl-C (or SIGTERM) Voilà shuts every kernel down; then the run folder is removed.
+- on Ctrl-C (or SIGTERM) Voilà shuts every kernel down; then the run folder is removed. If
+  that has not ended :data:`STOP_GRACE_S` seconds after the signal (a kernel stuck in native
+  code, a shutdown that hangs), the studio kills its kernels, removes the folder and exits
+  (:func:`kill_children`), so the command always stops.
 
 Works offline: Voilà, ipywidgets and anywidget serve their scripts from the installed packages.
 """
@@ -29,7 +32,8 @@ from typing import Any, Sequence
 
 from ..errors import RdkitDanceError
 
-__all__ = ["serve", "page_from_config", "CONFIG_ENV", "studio_url", "NOTEBOOK"]
+__all__ = ["serve", "page_from_config", "CONFIG_ENV", "studio_url", "NOTEBOOK", "STOP_GRACE_S",
+           "kill_children", "watch_stop"]
 
 #: Environment variable naming the run's settings file (read in each page's kernel).
 CONFIG_ENV = "RDKIT_DANCE_STUDIO_CONFIG"
@@ -49,6 +53,9 @@ TEMPLATE_ROOT = Path(__file__).resolve().parent
 #: Seconds a page's kernel may sit idle with no page connected before it is shut down (a
 #: tab closed without Voilà hearing of it).
 CULL_IDLE_S = 1800
+#: Seconds Voilà gets, after Ctrl-C or SIGTERM, to shut its kernels down before the studio
+#: kills them and exits (a browser test once saw Voilà's shutdown still running after 60 s).
+STOP_GRACE_S = 20.0
 
 
 def _loopback(host: str) -> bool:
@@ -162,7 +169,7 @@ def serve(music: str | Path | None = None, models: str | Path | None = None, por
             lines.append(f"  listening on {host}: anyone who can reach this machine and has "
                          "the URL (its token) can use the studio")
         lines.append("  Ctrl-C stops it")
-        _run_voila(argv, "\n".join(lines))
+        _run_voila(argv, "\n".join(lines), run)
         print("rdkit-dance studio: stopped", flush=True)
         return 0
     finally:
@@ -174,9 +181,44 @@ def serve(music: str | Path | None = None, models: str | Path | None = None, por
         shutil.rmtree(run, ignore_errors=True)
 
 
-def _run_voila(argv: list[str], ready: str) -> None:
+def kill_children() -> int:
+    """Kill (SIGKILL) every process this one started, theirs too (the page kernels); how
+    many. Uses psutil (ipykernel's dependency); without it, none."""
+    try:
+        import psutil
+    except ImportError:
+        return 0
+    kids = psutil.Process().children(recursive=True)
+    for p in kids:
+        try:
+            p.kill()
+        except psutil.Error:
+            pass
+    return len(kids)
+
+
+def watch_stop(run: Path | None, grace: float) -> None:
+    """After ``grace`` seconds: kill the kernels, remove the run folder, exit 0 (a daemon
+    timer; a clean stop before then ends the process first)."""
+    import threading
+
+    def force() -> None:
+        n = kill_children()
+        if run is not None:
+            shutil.rmtree(run, ignore_errors=True)
+        print(f"rdkit-dance studio: stopped ({n} kernel process(es) killed: the shutdown took "
+              f"over {grace:g} s)", flush=True)
+        os._exit(0)
+    timer = threading.Timer(grace, force)
+    timer.daemon = True
+    timer.start()
+
+
+def _run_voila(argv: list[str], ready: str, run: Path | None = None) -> None:
     """Voilà's own application, in this process, until Ctrl-C or SIGTERM; ``ready`` is
-    printed once it listens (the first thing its event loop does)."""
+    printed once it listens (the first thing its event loop does). The first stop signal
+    also starts :func:`watch_stop` (:data:`STOP_GRACE_S`)."""
+    import signal
     import tornado.ioloop
     from traitlets.config import Config
     from voila.app import Voila
@@ -190,7 +232,19 @@ def _run_voila(argv: list[str], ready: str) -> None:
         "extension_allowlist": ["@jupyter-widgets/jupyterlab-manager", "anywidget",
                                 "@voila-dashboards/widgets-manager8",
                                 "@voila-dashboards/widgets-manager7"]}}))
-    app.initialize(argv)
+    app.initialize(argv)    # installs Voilà's SIGTERM handler
+    armed: list[bool] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        before = signal.getsignal(sig)
+
+        def on_stop(signum, frame, before=before):
+            if not armed:                  # the first stop signal starts the watch, once
+                armed.append(True)
+                watch_stop(run, STOP_GRACE_S)
+            if not callable(before):
+                raise KeyboardInterrupt
+            before(signum, frame)          # SIGINT: KeyboardInterrupt; SIGTERM: Voilà's stop
+        signal.signal(sig, on_stop)
     # Voilà listens, then starts this thread's loop: the callback runs when the port is open.
     tornado.ioloop.IOLoop.current().add_callback(lambda: print(ready, flush=True))
     try:
