@@ -66,14 +66,12 @@ def main(argv=None) -> dict:
     out["table"] = "the bundle's" if tok.detail_source == "lookup" else "built here"
     if tok.detail_source != "lookup":   # in memory only: the corpus's training takes' details
         tok.set_detail_table(train)
-    has_table = True
-    ways = {"ids_alone": lambda b, d: d[:, :0], "own_details": lambda b, d: d}
-    if has_table:
-        ways["looked_up_details"] = lambda b, d: tok.lookup_details(b)
+    ways = {"ids_alone": lambda b, d: d[:, :0], "own_details": lambda b, d: d,
+            "looked_up_details": lambda b, d: tok.lookup_details(b)}
+    codes = [tok.encode(j, details=True) for j in test]
     for name, pick in ways.items():
         decoded, errs = [], []
-        for j in test:
-            t, b, d = tok.encode(j, details=True)
+        for j, (t, b, d) in zip(test, codes):
             det = pick(b, d)
             r = tok.decode(t, b, start=j[0, 0], n_frames=len(j), detail_codes=det)
             errs.append(np.linalg.norm((r - r[:, :1]) - (j - j[:, :1]), axis=-1)[:, 1:])
@@ -81,7 +79,7 @@ def main(argv=None) -> dict:
         out[f"held_out_{name}"] = {"FID_k_windows": fid(kw(decoded), k_test),
                                    "mpjpe_cm": 100 * float(np.concatenate(errs).mean())}
     songs = sorted(p for p in a.music.iterdir() if p.suffix in (".ogg", ".wav", ".mp3", ".flac"))
-    gen = {"ids_alone": {}, "looked_up_details": {}} if has_table else {"ids_alone": {}}
+    gen: dict = {"ids_alone": {}, "looked_up_details": {}}
     feet: dict = {k: {} for k in gen}
     for s in a.seeds:
         dances = {k: [] for k in gen}
@@ -90,10 +88,10 @@ def main(argv=None) -> dict:
                          max_duration=len(j) / 60.0)
             dances["ids_alone"].append(finished(d.top_codes, d.bottom_codes, d.n_frames,
                                                 np.zeros((len(d.bottom_codes), 0), np.int64)))
-            if has_table:   # what generate itself decodes (checked against its joints)
-                assert np.allclose(finished(d.top_codes, d.bottom_codes, d.n_frames, None),
-                                   d.joints, atol=1e-5)
-                dances["looked_up_details"].append(d.joints)
+            # what generate itself decodes with the table (checked against its joints)
+            assert np.allclose(finished(d.top_codes, d.bottom_codes, d.n_frames, None),
+                               d.joints, atol=1e-5)
+            dances["looked_up_details"].append(d.joints)
         for k in gen:
             gen[k][s] = fid(kw(dances[k]), k_test)
             feet[k][s] = foot(dances[k])

@@ -185,7 +185,7 @@ class TokenizerConfig:
 #: held-out error still fell at the end) and cost 6.44 -> 6.61 cm on the salsa
 #: (``val_fraction``/``patience`` turn it on). Four detail codes of 1,024 under every bottom
 #: code (residual, detail dropout 0.5): 6.44 -> 3.38 cm held out on the salsa (1, 2, 3, 5
-#: details: 5.09, 4.24, 3.73, 3.22 cm; 256-code details 4.02 cm at 3), the ids alone
+#: details: 4.96, 4.21, 3.70, 3.19 cm; 256-code details 4.05 cm at 3), the ids alone
 #: 6.66 cm; no detail predictor (its most likely details decoded the ids to 7.34 cm).
 #: Generated codes decode from their ids alone: ``detail_lookup`` (the training takes'
 #: details by context) lowered FID_k over 10-s windows 140 -> 120 (mean of seeds 0-9) but

@@ -147,7 +147,6 @@ class DetailPredictor(nn.Module):
     def __init__(self, code_dim: int, channels: int, layers: int, num_codes: int,
                  top: bool = True) -> None:
         super().__init__()
-        self.top = top
         c_in = 2 * code_dim if top else code_dim
         self.inp = nn.Conv1d(c_in, channels, 3, padding=1)
         self.layer = nn.Embedding(layers, channels)

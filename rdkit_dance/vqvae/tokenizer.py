@@ -193,14 +193,11 @@ class Tokenizer:
                 chunk = members[s:s + batch_size]
                 x = torch.as_tensor(np.stack([_pad_to(rels[i], t_pad) for i in chunk]),
                                     device=self._device())
-                top, bottom, detail = self.model.encode(x, details=True)
-                for i, t, b, d in zip(chunk, top.cpu().numpy(), bottom.cpu().numpy(),
-                                      detail.cpu().numpy()):
+                codes = [c.cpu().numpy() for c in self.model.encode(x, details=details)]
+                for j, i in enumerate(chunk):   # the details only when asked for
                     T = len(rels[i])
-                    out[i] = (t[:-(-T // TOP_RATE)].astype(np.int64),
-                              b[:-(-T // BOTTOM_RATE)].astype(np.int64))
-                    if details:
-                        out[i] += (d[:-(-T // BOTTOM_RATE)].astype(np.int64),)
+                    n = (-(-T // TOP_RATE), -(-T // BOTTOM_RATE), -(-T // BOTTOM_RATE))
+                    out[i] = tuple(c[j][:k].astype(np.int64) for c, k in zip(codes, n))
         return out
 
     def features(self, joints: Any, name: str = "joints") -> tuple[np.ndarray, np.ndarray]:
