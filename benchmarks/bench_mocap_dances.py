@@ -146,8 +146,9 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
       them a copy of the nearer key (no interpolator);
     * ``interpolated``: the same key motions filled by the interpolators with ``gen_opts``;
     * ``generated``: walked key motions (``generate``, seeds), as a user gets them;
-    each decoded stage raw (``decode_chunked``, feet on the floor) and ``+finish`` (rigid
-    bones and the foot cleanup, :func:`rdkit_dance.pipeline.finish_joints`).
+    each decoded stage raw (``decode_chunked``, feet on the floor) and ``+finish`` (as
+    ``generate`` finishes: the root from the feet where the bundle says so, rigid bones and
+    the foot cleanup, :func:`rdkit_dance.pipeline.finish_joints`).
     """
     from rdkit_dance.contact import feet_on_floor
     from rdkit_dance.interpolator import interpolate_dance
@@ -156,6 +157,9 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
     from rdkit_dance.train.span_joints import copy_key_codes, key_frames_for_codes
     tok = bundle.tokenizer
     used = generation_options(bundle, gen_opts)
+
+    def fin(raw):   # finished as generate finishes (with the bundle's root_from_feet)
+        return finish_joints(raw, root_from_feet=used["root_from_feet"])
     style, _ = choose_style(bundle, [], "salsa" if "salsa" in bundle.graph.genres else None)
     stages: dict[str, list] = {}
     codes_of: dict[str, list] = {}
@@ -174,13 +178,13 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
         top, bottom = tok.encode(joints)
         raw = decoded(top, bottom, n)
         add("tokenizer", raw, top, bottom)
-        add("tokenizer+finish", finish_joints(raw))
+        add("tokenizer+finish", fin(raw))
         frames = key_frames_for_codes(beats, n)
         km = [(int(top[f // 16]), int(bottom[f // 4])) for f in frames]
         ct, cb = copy_key_codes(frames, km, n)
         raw = decoded(ct, cb, n)
         add("copy_keys", raw, ct, cb)
-        add("copy_keys+finish", finish_joints(raw))
+        add("copy_keys+finish", fin(raw))
         t = used["interp_temperature"]
         for s in seeds:
             if t > 0 or s == seeds[0]:     # greedy: the same codes for every seed
@@ -192,12 +196,12 @@ def stage_speeds(bundle, test, gen_opts: dict, seeds, kwargs: dict) -> dict:
                                               if k in used})
                 raw = decoded(it, ib, n)
                 add("interpolated", raw, it, ib)
-                add("interpolated+finish", finish_joints(raw))
+                add("interpolated+finish", fin(raw))
             music = music_on_beats(beats, n)
             d = generate(music, seed=s, bundle=bundle, generation=gen_opts, rigid=False,
                          clean_feet=False, **kwargs)
             add("generated", d.joints, d.top_codes, d.bottom_codes)
-            add("generated+finish", finish_joints(d.joints))
+            add("generated+finish", finish_joints(d.joints))   # its root path is done
     kw = lambda js: np.stack([kinetic_features(w) for j in js for w in windows(j)])  # noqa: E731
     k_test = kw(stages["data"])
     k_real = np.stack([kinetic_features(j) for j in stages["data"]])

@@ -115,15 +115,19 @@ def choose_style(bundle: Bundle, key_motions: Sequence[Any], genre: str | None =
     return bundle.style.style_for_genre(genre), genre
 
 
-def finish_joints(joints: np.ndarray, rigid: bool = True, clean_feet: bool = True) -> np.ndarray:
-    """Decoded joints -> a dance's joints: rigid SMPL-24 bones (optional), feet on the floor,
-    planted feet locked (optional).
+def finish_joints(joints: np.ndarray, rigid: bool = True, clean_feet: bool = True,
+                  root_from_feet: bool = False) -> np.ndarray:
+    """Decoded joints -> a dance's joints: the root's path from the feet (optional), rigid
+    SMPL-24 bones (optional), feet on the floor, planted feet locked (optional).
 
-    See :func:`rdkit_dance.skeleton.rigid_bones`, :func:`rdkit_dance.contact.feet_on_floor`
-    and, for ``clean_feet=True``, :func:`rdkit_dance.contact.clean_feet` (docs/motion-cleanup.md).
+    See :func:`rdkit_dance.contact.root_from_feet` (the generation option of that name),
+    :func:`rdkit_dance.skeleton.rigid_bones`, :func:`rdkit_dance.contact.feet_on_floor` and,
+    for ``clean_feet=True``, :func:`rdkit_dance.contact.clean_feet` (docs/motion-cleanup.md).
     """
     from . import contact
 
+    if root_from_feet:
+        joints = contact.root_from_feet(joints)
     if rigid:
         joints = rigid_bones(joints)
     joints = contact.feet_on_floor(joints)
@@ -322,11 +326,12 @@ def generate(music: Any, genre: str | None = None, seed: int = 0, style_clip: An
                                         top_p=opts["interp_top_p"], max_hold=opts["max_hold"])
         timings["interpolate"] = time.perf_counter() - t
 
-        # 4. Codes -> joints (root path from the velocity decoder), rigid bones, feet on the
-        # floor.
+        # 4. Codes -> joints (root path from the velocity decoder, or from the feet with the
+        # bundle's root_from_feet), rigid bones, feet on the floor.
         t = time.perf_counter()
         joints = finish_joints(bundle.tokenizer.decode_chunked(top, bottom, np.zeros(3),
-                                                               n_frames), rigid, clean_feet)
+                                                               n_frames), rigid, clean_feet,
+                               opts["root_from_feet"])
         timings["decode"] = time.perf_counter() - t
     finally:
         torch.set_num_threads(threads)

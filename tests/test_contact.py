@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from rdkit_dance.contact import (clean_feet, feet_on_floor, foot_contacts, foot_heights,
-                                 foot_speeds, ground_feet, lock_feet, two_bone_ik)
+                                 foot_speeds, ground_feet, lock_feet, root_from_feet,
+                                 two_bone_ik)
 from rdkit_dance.errors import MotionError
 from rdkit_dance.metrics import ground_stats
 from rdkit_dance.skeleton import JOINT_INDEX, bone_lengths, forward_kinematics, rest_pose
@@ -223,17 +224,59 @@ def test_ground_feet_leaves_an_all_airborne_clip_alone():
     np.testing.assert_allclose(ground_feet(j), j, atol=1e-6)
 
 
+# -- the root's path from the feet ----------------------------------------------------------
+
+def _travel(j: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(j[:, 0, [0, 2]], axis=0), axis=-1).sum())
+
+
+def test_root_from_feet_rebuilds_a_walk_whose_root_path_was_lost():
+    walk = sliding_walk(slide=0.0)                    # the stance foot never slides
+    lost = walk - walk[:, :1] + walk[:1, :1]          # the same poses, the root kept in place
+    assert _travel(lost) == 0.0 and ground_stats(lost)["contact_speed"] > 0.3
+    back = root_from_feet(lost)
+    # The poses and the root's height stay, the first frame stays, only x and z move.
+    np.testing.assert_allclose(back - back[:, :1], lost - lost[:, :1], atol=1e-6)
+    np.testing.assert_allclose(back[:, 0, 1], lost[:, 0, 1], atol=1e-6)
+    np.testing.assert_allclose(back[0], lost[0], atol=1e-6)
+    # The walk travels again, as far as the one it came from, on still feet.
+    assert _travel(back) == pytest.approx(_travel(walk), rel=0.05)
+    assert ground_stats(back)["contact_speed"] < 0.05
+    np.testing.assert_allclose(back[-1, 0], walk[-1, 0], atol=0.05 * _travel(walk))
+
+
+def test_root_from_feet_takes_the_slide_out_of_a_sliding_walk():
+    slid = sliding_walk(slide=0.3)
+    out = root_from_feet(slid)
+    clean = ground_stats(sliding_walk(slide=0.0))["contact_speed"]     # 0.06 m/s, hand-overs
+    assert ground_stats(slid)["contact_speed"] > clean + 0.25
+    assert ground_stats(out)["contact_speed"] < clean + 0.01
+    # the drift was not a step: what is left is the clean walk's own travel
+    assert _travel(out) == pytest.approx(_travel(sliding_walk(slide=0.0)), rel=0.05)
+
+
+def test_root_from_feet_leaves_a_still_dancer_where_it_stands():
+    j = still_dancer()
+    np.testing.assert_allclose(root_from_feet(j), j, atol=1e-7)
+
+
+def test_root_from_feet_switch_must_be_positive():
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(MotionError, match="switch"):
+            root_from_feet(still_dancer(), switch=bad)
+
+
 # -- bad input ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("fn", [foot_heights, foot_speeds, foot_contacts, lock_feet, ground_feet,
-                                clean_feet, feet_on_floor, ground_stats])
+                                clean_feet, feet_on_floor, ground_stats, root_from_feet])
 def test_wrong_shape_is_a_motion_error(fn):
     with pytest.raises(MotionError):
         fn(np.zeros((30, 23, 3)))
 
 
 @pytest.mark.parametrize("fn", [foot_heights, foot_contacts, lock_feet, ground_feet, clean_feet,
-                                feet_on_floor, ground_stats])
+                                feet_on_floor, ground_stats, root_from_feet])
 def test_nan_is_a_motion_error_naming_the_frame(fn):
     j = still_dancer(30)
     j[7, 3, 1] = np.nan
@@ -290,6 +333,21 @@ def test_generate_cleans_feet_by_default_and_the_flag_turns_it_off():
     j = raw.joints
     np.testing.assert_array_equal(finish_joints(j, rigid=False, clean_feet=True),
                                   clean_feet(finish_joints(j, rigid=False, clean_feet=False)))
+
+
+def test_the_salsa_bundle_takes_its_root_path_from_the_feet():
+    # The mocap preset's generation option root_from_feet: generate() then rebuilds the
+    # decoder's root path from the feet before rigid bones and the cleanup; off, the path
+    # is the velocity decoder's.
+    pytest.importorskip("torch")
+    from rdkit_dance import generate, load_bundle, sample_music_path
+    salsa = load_bundle("salsa")
+    kw = dict(seed=0, bundle=salsa, max_duration=8.0, rigid=False, clean_feet=False)
+    on = generate(sample_music_path(), **kw)
+    off = generate(sample_music_path(), generation={"root_from_feet": False}, **kw)
+    assert on.meta["generation"]["root_from_feet"] and not off.meta["generation"]["root_from_feet"]
+    np.testing.assert_array_equal(on.joints, root_from_feet(off.joints))
+    assert ground_stats(on.joints)["contact_speed"] < ground_stats(off.joints)["contact_speed"]
 
 
 # -- one home ------------------------------------------------------------------------------

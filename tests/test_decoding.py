@@ -164,6 +164,8 @@ def test_walk_seed_from_music_gives_each_song_its_own_walk_and_stays_seeded():
     assert walk_seed(5, a.key_frames, generation_options(bundle)) == 5
     with pytest.raises(InterpolatorError, match="walk_seed_from_music in generation"):
         generation_options(bundle, {"walk_seed_from_music": "yes"})
+    with pytest.raises(InterpolatorError, match="root_from_feet in generation must be true or"):
+        generation_options(bundle, {"root_from_feet": 1})
 
 
 def test_the_shipped_salsa_bundle_stores_the_mocap_generation_preset():
@@ -177,3 +179,4 @@ def test_the_shipped_salsa_bundle_stores_the_mocap_generation_preset():
     assert salsa.manifest["generation"] == GENERATION_PRESETS["mocap"]
     opts = generation_options(salsa)
     assert opts["max_hold"] == 2 and opts["walk_seed_from_music"] is True
+    assert opts["root_from_feet"] is True

@@ -345,6 +345,9 @@ def test_mocap_preset_trains_on_a_few_salsa_takes(tmp_path):
     # 48 steps of the two stages (no detail predictor in mocap) and four detail codes
     assert tok["steps"] == 48 and tok["config"]["k_bottom"] == 1024
     assert tok["config"]["detail_layers"] == 4 and 0 < tok["mpjpe_ids_only_m"] < 1
+    # the training takes' details kept for generated codes (detail_lookup), and what the ids
+    # with looked-up details reconstruct
+    assert tok["config"]["detail_lookup"] and 0 < tok["mpjpe_filled_details_m"] < 1
     interp = json.loads((bundle / "interpolator" / "metrics.json").read_text())
     for level in ("top", "bottom"):
         assert interp[level]["greedy"]["interior"] is not None
@@ -352,6 +355,8 @@ def test_mocap_preset_trains_on_a_few_salsa_takes(tmp_path):
     manifest = json.loads((bundle / "manifest.json").read_text())
     assert manifest["preset"] == "mocap" and manifest["data"]["info"]["beats"] == {"motion": 6}
     b = load_bundle(bundle)
+    assert b.tokenizer.detail_source == "lookup"
+    assert manifest["generation"]["root_from_feet"] is True
     from rdkit_dance.datasets import sample_real_music_path
     # 6 s, not 4: the first 4 s of this track have a pulse clarity of 1.21, below the tracker's 1.25
     d = generate(sample_real_music_path(), seed=0, bundle=b, max_duration=6.0)

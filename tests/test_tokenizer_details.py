@@ -205,7 +205,8 @@ def test_shipped_salsa_tokenizer_reconstructs_held_out_takes_within_4_cm(tmp_pat
                                           group_by=r"_(\d+)_", test_groups=["07"]).parent)
     folder = samples_dir() / "bundle_salsa" / "tokenizer"
     tok = Tokenizer.load(folder)
-    assert tok.detail_layers == 4 and tok.detail_source is None   # generated: ids alone
+    # generated codes take the training takes' details (detail_lookup)
+    assert tok.detail_layers == 4 and tok.detail_source == "lookup"
     m = evaluate_tokenizer(tok, corpus.train + corpus.test)
     stored = json.loads((folder / "metrics.json").read_text())
     assert m["mpjpe_m"] <= 0.04

@@ -205,6 +205,8 @@ GENERATION_DEFAULTS: dict[str, Any] = {
     "neighbours": 0,              # rdkit_dance.graph.neighbour_transitions k (0: off)
     "neighbour_weight": 0.0,      # ... and its weight
     "walk_seed_from_music": False,  # the walk's draws depend on the music's beats too
+    "root_from_feet": False,      # the root's path over the floor from the supporting foot
+                                  # (rdkit_dance.contact.root_from_feet), not the decoder's
 }
 
 #: Generation options a bundle trained with a preset stores (manifest ``"generation"``,
@@ -223,5 +225,11 @@ GENERATION_PRESETS: dict[str, dict[str, Any]] = {
     # Together on the salsa development split (one dance per held-out take, seeds 0-9 and
     # 10-19 each alone): Dist_k 0.92 / 0.83 -> 1.23 / 1.29 x the real takes', FID_k over
     # 10-s windows 191 / 204 -> 179 / 160 (docs/graph.md, "Walks on real dance").
-    "mocap": {"repeat_penalty": 0.5, "max_hold": 2, "walk_seed_from_music": True},
+    # The velocity decoder gives generated codes little travel (the root at 0.56 of the
+    # dancers' speed, their feet sliding): root_from_feet makes the body travel by its steps.
+    # Salsa test split, seeds 0-9 each alone: FID_k over 10-s windows 118 -> 100 on the takes'
+    # own beats, 141 -> 118 to the recordings; contact-foot speed 1.28x -> 0.96x and 1.18x ->
+    # 0.81x (docs/motion-cleanup.md, "The root from the feet").
+    "mocap": {"repeat_penalty": 0.5, "max_hold": 2, "walk_seed_from_music": True,
+              "root_from_feet": True},
 }

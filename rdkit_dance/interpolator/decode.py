@@ -85,8 +85,8 @@ def check_generation_options(options: dict[str, Any], where: str = "generation")
 
     Decoding options (:data:`DECODING_OPTIONS`) as :func:`check_decoding`; the walk's
     ``merge_similar`` and ``neighbour_weight`` in [0, 1], ``neighbours`` an integer >= 0
-    (:func:`rdkit_dance.graph.walk_graph`), ``walk_seed_from_music`` a bool. Options not
-    named here are not looked at.
+    (:func:`rdkit_dance.graph.walk_graph`), ``walk_seed_from_music`` and ``root_from_feet``
+    bools. Options not named here are not looked at.
 
     Raises
     ------
@@ -104,9 +104,10 @@ def check_generation_options(options: dict[str, Any], where: str = "generation")
     k = options.get("neighbours", 0)
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
         raise InterpolatorError(f"neighbours in {where} must be an integer >= 0, got {k!r}")
-    if not isinstance(options.get("walk_seed_from_music", False), (bool, np.bool_)):
-        raise InterpolatorError(f"walk_seed_from_music in {where} must be true or false, got "
-                                f"{options['walk_seed_from_music']!r}")
+    for name in ("walk_seed_from_music", "root_from_feet"):
+        if not isinstance(options.get(name, False), (bool, np.bool_)):
+            raise InterpolatorError(f"{name} in {where} must be true or false, got "
+                                    f"{options[name]!r}")
 
 
 def _check_codes(name: str, codes: np.ndarray, size: int) -> np.ndarray:

@@ -360,8 +360,8 @@ class StudioSession:
             raise GraphError("no song yet: upload one or pick a track")
         b = self.bundle
         t0 = time.perf_counter()
-        # The bundle's decoding options (its preset's: e.g. the mocap preset's repeat penalty
-        # and minimum-change rule), as generate() uses them; they act within a span, so a
+        # The bundle's decoding options (its preset's: e.g. the mocap preset's repeat penalty,
+        # minimum-change rule and root from the feet), as generate() uses them; they act within a span, so a
         # reused span stays what it was. Sampling would not: the studio decodes greedily.
         opts = generation_options(b)
         style, style_genre = choose_style(b, self.nodes, self.style_genre)
@@ -385,7 +385,8 @@ class StudioSession:
             t1 = time.perf_counter()
             joints = finish_joints(b.tokenizer.decode_chunked(top, bottom, np.zeros(3),
                                                               self.n_frames),
-                                   True, clean_feet=self.clean_feet)
+                                   True, clean_feet=self.clean_feet,
+                                   root_from_feet=opts["root_from_feet"])
         finally:
             torch.set_num_threads(threads)
         self._codes = (top, bottom, info, None if style is None else np.array(style))

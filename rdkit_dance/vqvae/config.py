@@ -64,8 +64,8 @@ class TokenizerConfig:
     detail_lookup: bool = False   # with details: after training, keep the training clips' ids
                                   # and details; a sequence without details (generated) takes
                                   # each slot's details from a training slot of the same ids
-                                  # around it (Tokenizer.set_detail_table; off in the presets:
-                                  # lower FID_k, faster contact feet, docs/tokenizer.md)
+                                  # around it (Tokenizer.set_detail_table; on in mocap,
+                                  # docs/tokenizer.md)
     detail_steps: int = 0         # > 0 (with details): a third stage of this many steps trains
                                   # a predictor of the details from the ids, which decodes
                                   # code sequences that come without details (generated ones)
@@ -187,9 +187,11 @@ class TokenizerConfig:
 #: code (residual, detail dropout 0.5): 6.44 -> 3.38 cm held out on the salsa (1, 2, 3, 5
 #: details: 4.96, 4.21, 3.70, 3.19 cm; 256-code details 4.05 cm at 3), the ids alone
 #: 6.66 cm; no detail predictor (its most likely details decoded the ids to 7.34 cm).
-#: Generated codes decode from their ids alone: ``detail_lookup`` (the training takes'
-#: details by context) lowered FID_k over 10-s windows 140 -> 120 (mean of seeds 0-9) but
-#: raised the contact-foot speed 1.16x -> 1.35x the dancers' (docs/real-data.md).
+#: Generated codes come without details: ``detail_lookup`` gives them the training takes'
+#: details by context. Alone it lowered FID_k over 10-s windows 140 -> 120 (mean of seeds
+#: 0-9) but raised the contact-foot speed 1.16x -> 1.35x the dancers'; with the root's path
+#: from the feet (the generation option root_from_feet) 123 -> 110 to the recordings and
+#: 104 -> 100 on the takes' own beats, the feet at 0.84x and 1.02x (docs/real-data.md).
 PRESETS: dict[str, TokenizerConfig] = {
     "tiny": TokenizerConfig(),
     "paper": TokenizerConfig(name="paper", channels=512, k_top=256, k_bottom=512, depth=2,
@@ -197,5 +199,5 @@ PRESETS: dict[str, TokenizerConfig] = {
                              restart_threshold=1.0, steps_top=100_000, steps_bottom=100_000),
     "mocap": TokenizerConfig(name="mocap", k_top=128, k_bottom=1024, epochs=150,
                              min_steps=2400, steps_top=2000, steps_bottom=4000,
-                             detail_layers=4),
+                             detail_layers=4, detail_lookup=True),
 }
