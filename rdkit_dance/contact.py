@@ -44,7 +44,7 @@ from .skeleton import FPS, JOINT_INDEX, REST_POSITIONS
 
 __all__ = ["feet_on_floor", "foot_heights", "foot_speeds", "foot_contacts", "ground_feet",
            "lock_feet", "clean_feet", "root_from_feet", "two_bone_ik", "FOOT_HEIGHT",
-           "FOOT_SPEED", "FOOT_MIN_FRAMES", "FOOT_BLEND", "FOOT_SWITCH"]
+           "FOOT_SPEED", "FOOT_MIN_FRAMES", "FOOT_BLEND", "FOOT_SWITCH", "ROOT_SLOW_S"]
 
 #: A foot closer than this to the floor (metres) may be planted. The procedural training
 #: dances keep the lower foot within 3 cm on 100 % of frames.
@@ -64,11 +64,18 @@ FOOT_MIN_FRAMES = 6
 #: the legs' 99.9th-percentile acceleration 1.2x the decoder's instead of 1.6x.
 FOOT_BLEND = 8
 #: root_from_feet: the weight goes to the other foot once it is this much lower (metres).
-#: On the salsa test split (seeds 0-9, the takes' own beats) 0.5, 1 and 2 cm gave FID_k
-#: 107, 105 and 100 over 10-s windows, within the seeds' spread; at 2 cm a foot already
-#: lifting still carries the weight (a walk by forward kinematics loses 6 % of its travel),
-#: at 1 cm it travels exactly as far.
+#: On the salsa test split (seeds 0-9, the takes' own beats, the feet's path alone) 0.5, 1
+#: and 2 cm gave FID_k 107, 105 and 100 over 10-s windows, within the seeds' spread; at 2 cm
+#: a foot already lifting still carries the weight (a walk by forward kinematics loses 6 %
+#: of its travel), at 1 cm it travels exactly as far.
 FOOT_SWITCH = 0.01
+#: root_from_feet: travel slower than this (seconds, a Gaussian's sigma) is the decoder's.
+#: The salsa test split, seeds 0-9 each alone, the mean FID_k over 10-s windows with the
+#: feet's path alone / 0.5 / 1 / 2 s: 102 / 92 / 93 / 93 on the takes' own beats, 110 / 99 /
+#: 101 / 104 to the recordings. The feet alone carry the dancer too far: on the held-out
+#: takes' own key motions, interpolated, the root is 0.89 m from where its 10-s window
+#: starts, on average, against the dancers' 0.74 (the decoder's path: 0.74).
+ROOT_SLOW_S = 0.5
 
 _SIDES = ("l", "r")
 _LEG = {s: (JOINT_INDEX[f"{s}hip"], JOINT_INDEX[f"{s}knee"], JOINT_INDEX[f"{s}ankle"],
@@ -469,39 +476,55 @@ def ground_feet(joints: Any, max_float: float = 0.1, sigma: float = 2.0) -> np.n
     return j.astype(np.float32)
 
 
-def root_from_feet(joints: Any, switch: float = FOOT_SWITCH) -> np.ndarray:
-    """The root's path over the floor re-derived from the feet: the body travels by stepping.
+def root_from_feet(joints: Any, fps: float = FPS, switch: float = FOOT_SWITCH,
+                   slow_s: float | None = ROOT_SLOW_S) -> np.ndarray:
+    """The root's path over the floor taken from the feet: the body moves by stepping.
 
     A velocity decoder reads the root's horizontal velocity from the codes, and where the
     codes are not the dancers' own (generated ones) it predicts little of it: generated salsa
-    travelled at 0.56 of the dancers' speed while its feet slid under it. Here, on every frame
-    one foot carries the weight: the lower one (:func:`foot_heights`), which hands over only
-    when the other is ``switch`` metres lower. The root then moves over the floor by exactly
-    what keeps that foot's midpoint (between ankle and toes) in place, so the pose is
-    untouched, the supporting foot does not slide, and a step taken is distance travelled.
-    The root's height and the first frame stay where they were.
+    travelled at 0.56 of the dancers' root speed while its feet slid under it. Here, on every
+    frame one foot carries the weight: the lower one (:func:`foot_heights`), which hands over
+    only when the other is ``switch`` metres lower. The feet's path moves the root over the
+    floor by exactly what keeps that foot's midpoint (between ankle and toes) in place.
+
+    Of the two paths each knows one thing. The decoder knows where the dancer goes over
+    seconds; the feet know how the body moves within a step, and they drift from step to
+    step (each hand-over adds a little error), so over a 10-s window they carry the dancer
+    too far. With ``slow_s`` the result is the decoder's path smoothed over ``slow_s`` seconds
+    (a Gaussian of that sigma) plus what is faster in the feet's path; with ``slow_s=None``
+    it is the feet's path alone. Either way the pose (every joint relative to the root) and
+    the root's height stay as they were; only x and z move, the same for every joint.
 
     On the dancers' own held-out salsa takes (their root-relative joints, the root path
-    thrown away and rebuilt) this path moves at 1.09x their root speed and follows their
-    velocity with a correlation of 0.54-0.78 per take (docs/motion-cleanup.md).
+    thrown away and rebuilt with ``slow_s=None``) the feet's path moves at 1.09x their root
+    speed and follows their velocity with a correlation of 0.54-0.78 per take
+    (docs/motion-cleanup.md, "The root from the feet").
 
     Parameters
     ----------
     joints : array-like [shape=(T, 24, 3)], metres, y-up
+    fps : float
+        Frames per second (for ``slow_s``).
     switch : float
         Metres (> 0): how much lower the other foot must be to take the weight.
+    slow_s : float or None
+        Seconds (> 0): travel slower than this comes from ``joints``' own root path; None:
+        none does.
 
     Returns
     -------
-    np.ndarray [shape=(T, 24, 3)], float32; only the x and z of every joint change, by the
-    same amount per frame.
+    np.ndarray [shape=(T, 24, 3)], float32.
 
     Raises
     ------
     MotionError
-        Wrong shape, NaN/inf, or a ``switch`` that is not a positive number.
+        Wrong shape, NaN/inf, or a ``switch``, ``fps`` or ``slow_s`` that is not a positive
+        number.
     """
     switch = _check_positive(switch, "switch")
+    fps = _check_positive(fps, "fps")
+    if slow_s is not None:
+        slow_s = _check_positive(slow_s, "slow_s")
     j = validate_joints(joints, name="joints").astype(np.float64)
     h = foot_heights(j)
     support = np.empty(len(j), np.int64)
@@ -514,10 +537,17 @@ def root_from_feet(joints: Any, switch: float = FOOT_SWITCH) -> np.ndarray:
     mid = np.stack([0.5 * (rel[:, _LEG[s][2]] + rel[:, _LEG[s][3]])[:, [0, 2]]
                     for s in _SIDES], axis=1)                        # (T, 2 feet, xz)
     step = mid[:-1] - mid[1:]                                         # the body's pull
-    root = np.repeat(j[:1, 0], len(j), axis=0)
-    root[1:, [0, 2]] += np.cumsum(step[np.arange(len(step)), support[1:]], axis=0)
-    root[:, 1] = j[:, 0, 1]
-    return (rel + root[:, None]).astype(np.float32)
+    path = np.repeat(j[:1, 0, [0, 2]], len(j), axis=0)
+    path[1:] += np.cumsum(step[np.arange(len(step)), support[1:]], axis=0)
+    if slow_s is not None:
+        from scipy.ndimage import gaussian_filter1d
+        off = path - j[:, 0, [0, 2]]                  # feet's path minus the decoder's
+        path = j[:, 0, [0, 2]] + off - gaussian_filter1d(off, slow_s * fps, axis=0,
+                                                          mode="nearest")
+    out = j.copy()
+    out[..., 0] = rel[..., 0] + path[:, :1]
+    out[..., 2] = rel[..., 2] + path[:, 1:]
+    return out.astype(np.float32)
 
 
 def clean_feet(joints: Any, fps: float = FPS, blend: int = FOOT_BLEND,

@@ -234,7 +234,7 @@ def test_root_from_feet_rebuilds_a_walk_whose_root_path_was_lost():
     walk = sliding_walk(slide=0.0)                    # the stance foot never slides
     lost = walk - walk[:, :1] + walk[:1, :1]          # the same poses, the root kept in place
     assert _travel(lost) == 0.0 and ground_stats(lost)["contact_speed"] > 0.3
-    back = root_from_feet(lost)
+    back = root_from_feet(lost, slow_s=None)          # the feet's path alone
     # The poses and the root's height stay, the first frame stays, only x and z move.
     np.testing.assert_allclose(back - back[:, :1], lost - lost[:, :1], atol=1e-6)
     np.testing.assert_allclose(back[:, 0, 1], lost[:, 0, 1], atol=1e-6)
@@ -245,9 +245,26 @@ def test_root_from_feet_rebuilds_a_walk_whose_root_path_was_lost():
     np.testing.assert_allclose(back[-1, 0], walk[-1, 0], atol=0.05 * _travel(walk))
 
 
+def test_root_from_feet_keeps_the_slow_travel_of_the_path_it_is_given():
+    # By default (slow_s = ROOT_SLOW_S) travel slower than half a second stays the given
+    # path's: a walk given a root that stays put steps in place (the body sways over its
+    # stance foot, which no longer slides within a step) instead of walking away.
+    walk = sliding_walk(slide=0.0)
+    lost = walk - walk[:, :1] + walk[:1, :1]
+    out = root_from_feet(lost)
+    np.testing.assert_allclose(out - out[:, :1], lost - lost[:, :1], atol=1e-6)
+    np.testing.assert_allclose(out[:, 0, 1], lost[:, 0, 1], atol=1e-6)
+    walked = np.linalg.norm(walk[-1, 0, [0, 2]] - walk[0, 0, [0, 2]])
+    assert walked > 1.0 and np.linalg.norm(out[-1, 0, [0, 2]] - out[0, 0, [0, 2]]) < 0.15
+    assert ground_stats(out)["contact_speed"] < 0.25 * ground_stats(lost)["contact_speed"]
+    # the slower the travel it keeps, the more the feet's path decides
+    fast = root_from_feet(lost, slow_s=0.1)
+    assert ground_stats(fast)["contact_speed"] > ground_stats(out)["contact_speed"]
+
+
 def test_root_from_feet_takes_the_slide_out_of_a_sliding_walk():
     slid = sliding_walk(slide=0.3)
-    out = root_from_feet(slid)
+    out = root_from_feet(slid, slow_s=None)
     clean = ground_stats(sliding_walk(slide=0.0))["contact_speed"]     # 0.06 m/s, hand-overs
     assert ground_stats(slid)["contact_speed"] > clean + 0.25
     assert ground_stats(out)["contact_speed"] < clean + 0.01
@@ -258,12 +275,14 @@ def test_root_from_feet_takes_the_slide_out_of_a_sliding_walk():
 def test_root_from_feet_leaves_a_still_dancer_where_it_stands():
     j = still_dancer()
     np.testing.assert_allclose(root_from_feet(j), j, atol=1e-7)
+    np.testing.assert_allclose(root_from_feet(j, slow_s=None), j, atol=1e-7)
 
 
-def test_root_from_feet_switch_must_be_positive():
+@pytest.mark.parametrize("name", ["switch", "slow_s", "fps"])
+def test_root_from_feet_options_must_be_positive_numbers(name):
     for bad in (0.0, -0.01, float("nan")):
-        with pytest.raises(MotionError, match="switch"):
-            root_from_feet(still_dancer(), switch=bad)
+        with pytest.raises(MotionError, match=f"{name} must be a finite number > 0"):
+            root_from_feet(still_dancer(), **{name: bad})
 
 
 # -- bad input ---------------------------------------------------------------------------

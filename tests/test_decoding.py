@@ -169,8 +169,9 @@ def test_walk_seed_from_music_gives_each_song_its_own_walk_and_stays_seeded():
 
 
 def test_the_shipped_salsa_bundle_stores_the_mocap_generation_preset():
-    """train all copies GENERATION_PRESETS[preset] into the manifest; the shipped salsa
-    bundle was updated through the same writer (its checksums verify on load)."""
+    """train all copies GENERATION_PRESETS[preset] into the manifest (root_from_feet as its
+    check on the training clips decided); the shipped salsa bundle was updated through the
+    same writer (its checksums verify on load)."""
     from rdkit_dance.bundle import load_bundle
     from rdkit_dance.interpolator import GENERATION_PRESETS
     from rdkit_dance.pipeline import generation_options
@@ -179,4 +180,6 @@ def test_the_shipped_salsa_bundle_stores_the_mocap_generation_preset():
     assert salsa.manifest["generation"] == GENERATION_PRESETS["mocap"]
     opts = generation_options(salsa)
     assert opts["max_hold"] == 2 and opts["walk_seed_from_music"] is True
-    assert opts["root_from_feet"] is True
+    # root_from_feet was checked on the training takes (train.bundle.check_root_from_feet)
+    check = salsa.manifest["generation_checks"]["root_from_feet"]
+    assert opts["root_from_feet"] is True and check["kept"] and check["clips"] == 22

@@ -356,11 +356,43 @@ def test_mocap_preset_trains_on_a_few_salsa_takes(tmp_path):
     assert manifest["preset"] == "mocap" and manifest["data"]["info"]["beats"] == {"motion": 6}
     b = load_bundle(bundle)
     assert b.tokenizer.detail_source == "lookup"
-    assert manifest["generation"]["root_from_feet"] is True
+    # the preset asks for the root's path from the feet; train all kept it or not by the
+    # training clips' root speed (check_root_from_feet), and says which and why
+    check = manifest["generation_checks"]["root_from_feet"]
+    r = check["root_speed_ratio"]
+    assert check["clips"] == 4 and r["decoder"] > 0 and r["feet"] > 0
+    assert manifest["generation"]["root_from_feet"] is check["kept"]
+    assert check["kept"] == (abs(np.log(r["feet"])) < abs(np.log(r["decoder"])))
     from rdkit_dance.datasets import sample_real_music_path
     # 6 s, not 4: the first 4 s of this track have a pulse clarity of 1.21, below the tracker's 1.25
     d = generate(sample_real_music_path(), seed=0, bundle=b, max_duration=6.0)
     assert d.genre == "salsa" and d.n_frames >= 200 and np.isfinite(d.joints).all()
+
+
+@pytest.mark.skipif(not SALSA.is_dir(), reason="../shared/data/real is not here")
+def test_root_path_check_keeps_the_feet_for_salsa_and_not_for_procedural_dances(tmp_path):
+    """check_root_from_feet on real and procedural data: the salsa bundle's dances on the
+    training takes of three performances travel at about 0.6 of the dancers' speed with the
+    decoder's root path and about 1.1 with the feet's, so the feet are kept; the procedural
+    bundle's dances on the sample corpus already travel faster than its dancers with the
+    decoder's (1.4x) and the feet would make that worse (1.9x), so they are not."""
+    import shutil
+
+    from rdkit_dance.datasets import prepare_corpus, samples_dir
+    from rdkit_dance.train.bundle import check_root_from_feet
+    few = tmp_path / "bvh"
+    few.mkdir()
+    for take in ("01", "02", "05", "10"):
+        for who in ("60", "61"):
+            shutil.copy(SALSA / f"{who}_{take}_scaled.bvh", few)
+    corpus = build_bvh_corpus(few, tmp_path / "salsa", genre="salsa", group_by=r"_(\d+)_",
+                              test_groups=["10"]).parent
+    salsa = check_root_from_feet("salsa", prepare_corpus(corpus))
+    assert salsa["kept"] and salsa["clips"] == 6
+    assert salsa["root_speed_ratio"]["decoder"] < 0.8 < salsa["root_speed_ratio"]["feet"] < 1.25
+    procedural = check_root_from_feet("procedural", prepare_corpus(samples_dir() / "corpus"))
+    assert not procedural["kept"]
+    assert 1.0 < procedural["root_speed_ratio"]["decoder"] < procedural["root_speed_ratio"]["feet"]
 
 
 def test_the_shipped_salsa_bundle_loads_by_name_and_generates(tmp_path, capsys):

@@ -226,10 +226,10 @@ GENERATION_PRESETS: dict[str, dict[str, Any]] = {
     # 10-19 each alone): Dist_k 0.92 / 0.83 -> 1.23 / 1.29 x the real takes', FID_k over
     # 10-s windows 191 / 204 -> 179 / 160 (docs/graph.md, "Walks on real dance").
     # The velocity decoder gives generated codes little travel (the root at 0.56 of the
-    # dancers' speed, their feet sliding): root_from_feet makes the body travel by its steps.
-    # Salsa test split, seeds 0-9 each alone: FID_k over 10-s windows 118 -> 100 on the takes'
-    # own beats, 141 -> 118 to the recordings; contact-foot speed 1.28x -> 0.96x and 1.18x ->
-    # 0.81x (docs/motion-cleanup.md, "The root from the feet").
+    # dancers' speed, their feet sliding): root_from_feet gives the root its steps. Salsa
+    # test split, seeds 0-9 each alone, the tokenizer's ids alone: FID_k over 10-s windows
+    # 117 -> 95 on the takes' own beats, 140 -> 115 to the recordings; contact-foot speed
+    # 1.28x -> 1.02x and 1.16x -> 0.87x (docs/motion-cleanup.md, "The root from the feet").
     "mocap": {"repeat_penalty": 0.5, "max_hold": 2, "walk_seed_from_music": True,
               "root_from_feet": True},
 }

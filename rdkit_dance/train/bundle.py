@@ -13,7 +13,12 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-__all__ = ["train_all"]
+__all__ = ["train_all", "check_root_from_feet", "CHECK_CLIPS", "CHECK_SECONDS"]
+
+#: check_root_from_feet dances at most this many training clips (spread evenly over the split),
+#: each for at most this many seconds: about 12 s on a CPU for the salsa's 22. The first 8
+#: clips alone (all one dancer of the salsa's two) chose the other way.
+CHECK_CLIPS, CHECK_SECONDS = 24, 30.0
 
 
 def train_all(corpus_dir: str | Path, out_dir: str | Path, preset: str = "tiny", seed: int = 0,
@@ -126,6 +131,7 @@ def train_all(corpus_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
                                         progress=progress, **kw)
     seconds["style_and_interpolators"] = time.perf_counter() - t
 
+    generation = dict(GENERATION_PRESETS.get(preset, {}))
     manifest = {
         "torch": torch.__version__, "python": platform.python_version(), "preset": preset,
         "seed": seed,
@@ -135,11 +141,95 @@ def train_all(corpus_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
         "training_seconds": {k: round(v, 1) for k, v in seconds.items()},
         "graph": graph.summary(),
         # How generate() walks and decodes with this bundle (pipeline.generation_options).
-        "generation": dict(GENERATION_PRESETS.get(preset, {})),
+        "generation": generation,
         "metrics": {"tokenizer": tok_metrics, "interpolator": interp_metrics},
         "command": f"rdkit-dance train all --data {corpus.root} --preset {preset} --out "
                    f"{out_dir} --seed {seed}",
     }
     # Atomic, with the sha256 and size of every model file (checked by load_bundle).
     write_manifest(out, json.loads(json.dumps(manifest, default=str)))
+    if generation.get("root_from_feet"):
+        # The preset asks for the root's path from the feet: kept only if, on the training
+        # clips, it brings the generated dances' travel nearer the dancers'.
+        t = time.perf_counter()
+        check = check_root_from_feet(out, corpus, seed=seed)
+        generation["root_from_feet"] = check["kept"]
+        manifest["generation_checks"] = {"root_from_feet": check}
+        manifest["training_seconds"]["generation_checks"] = round(time.perf_counter() - t, 1)
+        write_manifest(out, json.loads(json.dumps(manifest, default=str)))
+        if log:
+            r = check["root_speed_ratio"]
+            log(f"root path: {'from the feet' if check['kept'] else 'the decoder'}'s (generated "
+                f"dances on {check['clips']} training clips travel at {r['decoder']:.2f} of the "
+                f"dancers' speed with the decoder's path, {r['feet']:.2f} with the feet's)")
     return out
+
+
+def _root_speed(joints: Any, fps: float) -> float:
+    """Mean speed of the root over the floor, m/s."""
+    import numpy as np
+    j = np.asarray(joints, np.float64)
+    return float(np.linalg.norm(np.diff(j[:, 0, [0, 2]], axis=0), axis=-1).mean() * fps)
+
+
+def check_root_from_feet(bundle: Any, corpus: Any, seed: int = 0) -> dict[str, Any]:
+    """Whether a bundle's dances should take the root's path from the feet
+    (:func:`rdkit_dance.contact.root_from_feet`, the generation option ``root_from_feet``).
+
+    The feet give generated dances the travel of their steps where the velocity decoder gives
+    them little: danced on the CMU salsa's training clips, 0.63 of the dancers' root speed
+    from the decoder and 1.12 from the feet. Where the decoder already has it (the procedural
+    corpus: 0.92), the feet's path overshoots (1.36) and FID_k rises (docs/motion-cleanup.md,
+    "The root from the feet"). So the choice is made on
+    the data: up to :data:`CHECK_CLIPS` training clips (spread evenly over the train split)
+    are each danced on their own beats
+    (their first :data:`CHECK_SECONDS` seconds, ``seed``) with the decoder's path and with
+    the feet's, and the feet are kept if their dances' mean root speed is nearer the clips'
+    own (as a ratio: the smaller ``|log(ratio)|``).
+
+    Parameters
+    ----------
+    bundle : Bundle, str or Path
+    corpus : Corpus
+        A prepared corpus (:func:`rdkit_dance.datasets.prepare_corpus`): its clips' beats.
+    seed : int
+
+    Returns
+    -------
+    dict
+        ``kept`` (bool), ``root_speed_ratio`` (``{"decoder": r, "feet": r}``, generated
+        over the clips' own), ``clips``, ``seed``.
+    """
+    import numpy as np
+
+    from ..audio import Music
+    from ..bundle import load_bundle
+    from ..pipeline import generate
+    from .spans import clip_beat_frames
+
+    b = bundle if hasattr(bundle, "tokenizer") else load_bundle(bundle)
+    fps = 60.0
+    real, gen = [], {"decoder": [], "feet": []}
+    train = list(corpus.train)
+    pick = sorted(set(np.linspace(0, len(train) - 1, min(len(train), CHECK_CLIPS))
+                      .round().astype(int).tolist())) if train else []
+    for clip in (train[i] for i in pick):
+        d = clip.load_dance(fps=fps)
+        n = min(d.n_frames, int(CHECK_SECONDS * fps))
+        beats = np.asarray([f for f in clip_beat_frames(clip, d, fps) if f < n], np.int64)
+        if len(beats) < 2:
+            continue
+        music = Music(path=None, y=None, sr=22050, duration=n / fps, beat_times=beats / fps,
+                      beat_frames=beats, tempo=60.0 * fps / float(np.median(np.diff(beats))),
+                      onset_env=np.zeros(0, np.float32), onset_times=np.zeros(0), fps=fps)
+        real.append(_root_speed(d.joints[:n], fps))
+        for name, on in (("decoder", False), ("feet", True)):
+            dance = generate(music, seed=seed, bundle=b, generation={"root_from_feet": on})
+            gen[name].append(_root_speed(dance.joints, fps))
+    if not real or min(real) <= 0:
+        return {"kept": False, "root_speed_ratio": {"decoder": None, "feet": None},
+                "clips": len(real), "seed": seed}
+    ratio = {k: float(np.mean(v) / np.mean(real)) for k, v in gen.items()}
+    kept = bool(abs(np.log(ratio["feet"])) < abs(np.log(ratio["decoder"])))
+    return {"kept": kept, "root_speed_ratio": {k: round(v, 3) for k, v in ratio.items()},
+            "clips": len(real), "seed": seed}

@@ -190,8 +190,8 @@ class TokenizerConfig:
 #: Generated codes come without details: ``detail_lookup`` gives them the training takes'
 #: details by context. Alone it lowered FID_k over 10-s windows 140 -> 120 (mean of seeds
 #: 0-9) but raised the contact-foot speed 1.16x -> 1.35x the dancers'; with the root's path
-#: from the feet (the generation option root_from_feet) 123 -> 110 to the recordings and
-#: 104 -> 100 on the takes' own beats, the feet at 0.84x and 1.02x (docs/real-data.md).
+#: from the feet (the generation option root_from_feet) 115 -> 98 to the recordings and
+#: 95 -> 90 on the takes' own beats, the feet at 0.94x and 1.10x (docs/motion-cleanup.md).
 PRESETS: dict[str, TokenizerConfig] = {
     "tiny": TokenizerConfig(),
     "paper": TokenizerConfig(name="paper", channels=512, k_top=256, k_bottom=512, depth=2,
