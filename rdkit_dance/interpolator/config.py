@@ -230,6 +230,8 @@ GENERATION_PRESETS: dict[str, dict[str, Any]] = {
     # test split, seeds 0-9 each alone, the tokenizer's ids alone: FID_k over 10-s windows
     # 117 -> 95 on the takes' own beats, 140 -> 115 to the recordings; contact-foot speed
     # 1.28x -> 1.02x and 1.16x -> 0.87x (docs/motion-cleanup.md, "The root from the feet").
+    # train all keeps it only where its check on the training clips finds that it brings the
+    # generated dances' root speed nearer the dancers' (train.bundle.check_root_from_feet).
     "mocap": {"repeat_penalty": 0.5, "max_hold": 2, "walk_seed_from_music": True,
               "root_from_feet": True},
 }

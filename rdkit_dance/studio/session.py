@@ -360,9 +360,11 @@ class StudioSession:
             raise GraphError("no song yet: upload one or pick a track")
         b = self.bundle
         t0 = time.perf_counter()
-        # The bundle's decoding options (its preset's: e.g. the mocap preset's repeat penalty,
-        # minimum-change rule and root from the feet), as generate() uses them; they act within a span, so a
-        # reused span stays what it was. Sampling would not: the studio decodes greedily.
+        # The bundle's decoding options (its preset's: e.g. the mocap preset's repeat
+        # penalty, minimum-change rule and root from the feet), as generate() uses them; they
+        # act within a span, so a reused span stays what it was (the root from the feet is
+        # rebuilt over the whole dance, as generate() does). Sampling would not: the studio
+        # decodes greedily.
         opts = generation_options(b)
         style, style_genre = choose_style(b, self.nodes, self.style_genre)
         reuse = None
