@@ -16,7 +16,7 @@ from typing import Any, Callable, Mapping
 __all__ = ["train_all", "check_root_from_feet", "CHECK_CLIPS", "CHECK_SECONDS"]
 
 #: check_root_from_feet dances at most this many training clips (spread evenly over the split),
-#: each for at most this many seconds: about 12 s on a CPU for the salsa's 22. The first 8
+#: each for at most this many seconds: 4.8 s on a CPU for the salsa's 22. The first 8
 #: clips alone (all one dancer of the salsa's two) chose the other way.
 CHECK_CLIPS, CHECK_SECONDS = 24, 30.0
 
