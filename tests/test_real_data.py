@@ -395,6 +395,18 @@ def test_root_path_check_keeps_the_feet_for_salsa_and_not_for_procedural_dances(
     assert 1.0 < procedural["root_speed_ratio"]["decoder"] < procedural["root_speed_ratio"]["feet"]
 
 
+def test_root_path_check_without_usable_clips_keeps_the_decoders_path(monkeypatch):
+    """Clips cut shorter than two beats cannot be danced: the check says so (no clip) and
+    keeps the decoder's path rather than failing a finished training run."""
+    from rdkit_dance.datasets import prepare_corpus, samples_dir
+    from rdkit_dance.train import bundle as train_bundle
+    monkeypatch.setattr(train_bundle, "CHECK_SECONDS", 0.2)     # 12 frames: under two beats
+    check = train_bundle.check_root_from_feet("procedural",
+                                              prepare_corpus(samples_dir() / "corpus"))
+    assert check == {"kept": False, "root_speed_ratio": {"decoder": None, "feet": None},
+                     "clips": 0, "seed": 0}
+
+
 def test_the_shipped_salsa_bundle_loads_by_name_and_generates(tmp_path, capsys):
     from rdkit_dance import generate, load_bundle
     from rdkit_dance.bundle import bundle_path

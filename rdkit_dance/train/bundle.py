@@ -185,7 +185,9 @@ def check_root_from_feet(bundle: Any, corpus: Any, seed: int = 0) -> dict[str, A
     are each danced on their own beats
     (their first :data:`CHECK_SECONDS` seconds, ``seed``) with the decoder's path and with
     the feet's, and the feet are kept if their dances' mean root speed is nearer the clips'
-    own (as a ratio: the smaller ``|log(ratio)|``).
+    own (as a ratio: the smaller ``|log(ratio)|``). A clip ``generate`` refuses (too few
+    usable beats) is left out; with no clip left, or a dancer who does not travel, the
+    decoder's path stays.
 
     Parameters
     ----------
@@ -204,6 +206,7 @@ def check_root_from_feet(bundle: Any, corpus: Any, seed: int = 0) -> dict[str, A
 
     from ..audio import Music
     from ..bundle import load_bundle
+    from ..errors import RdkitDanceError
     from ..pipeline import generate
     from .spans import clip_beat_frames
 
@@ -219,13 +222,19 @@ def check_root_from_feet(bundle: Any, corpus: Any, seed: int = 0) -> dict[str, A
         beats = np.asarray([f for f in clip_beat_frames(clip, d, fps) if f < n], np.int64)
         if len(beats) < 2:
             continue
+        gap = float(np.median(np.diff(beats)))
         music = Music(path=None, y=None, sr=22050, duration=n / fps, beat_times=beats / fps,
-                      beat_frames=beats, tempo=60.0 * fps / float(np.median(np.diff(beats))),
+                      beat_frames=beats, tempo=60.0 * fps / gap if gap > 0 else 0.0,
                       onset_env=np.zeros(0, np.float32), onset_times=np.zeros(0), fps=fps)
+        try:
+            speeds = {name: _root_speed(generate(music, seed=seed, bundle=b,
+                                                 generation={"root_from_feet": on}).joints, fps)
+                      for name, on in (("decoder", False), ("feet", True))}
+        except RdkitDanceError:     # a clip generate() refuses (too few usable beats): skipped
+            continue
         real.append(_root_speed(d.joints[:n], fps))
-        for name, on in (("decoder", False), ("feet", True)):
-            dance = generate(music, seed=seed, bundle=b, generation={"root_from_feet": on})
-            gen[name].append(_root_speed(dance.joints, fps))
+        for name, v in speeds.items():
+            gen[name].append(v)
     if not real or min(real) <= 0:
         return {"kept": False, "root_speed_ratio": {"decoder": None, "feet": None},
                 "clips": len(real), "seed": seed}
