@@ -337,8 +337,9 @@ def test_mocap_preset_trains_on_a_few_salsa_takes(tmp_path):
             shutil.copy(SALSA / f"{who}_{take}_scaled.bvh", few)
     corpus = build_bvh_corpus(few, tmp_path / "salsa", genre="salsa", group_by=r"_(\d+)_",
                               test_groups=["10"]).parent
+    said = []
     bundle = train_all(corpus, tmp_path / "bundle", preset="mocap", tokenizer_steps=48,
-                       interpolator_steps=30, progress=False)
+                       interpolator_steps=30, progress=False, log=said.append)
     tok = json.loads((bundle / "tokenizer" / "metrics.json").read_text())
     assert tok["preset"] == "mocap" and tok["eval_split"] == "test"
     assert 0 < tok["mpjpe_m"] < 1 and set(tok["mpjpe_by_group_m"]) >= {"hands", "feet"}
@@ -363,6 +364,9 @@ def test_mocap_preset_trains_on_a_few_salsa_takes(tmp_path):
     assert check["clips"] == 4 and r["decoder"] > 0 and r["feet"] > 0
     assert manifest["generation"]["root_from_feet"] is check["kept"]
     assert check["kept"] == (abs(np.log(r["feet"])) < abs(np.log(r["decoder"])))
+    line = [x for x in said if x.startswith("root path:")]
+    assert len(line) == 1 and line[0].startswith("root path: the feet's") == check["kept"]
+    assert f"{r['decoder']:.2f} of the dancers' speed" in line[0]
     from rdkit_dance.datasets import sample_real_music_path
     # 6 s, not 4: the first 4 s of this track have a pulse clarity of 1.21, below the tracker's 1.25
     d = generate(sample_real_music_path(), seed=0, bundle=b, max_duration=6.0)
@@ -405,6 +409,9 @@ def test_root_path_check_without_usable_clips_keeps_the_decoders_path(monkeypatc
                                               prepare_corpus(samples_dir() / "corpus"))
     assert check == {"kept": False, "root_speed_ratio": {"decoder": None, "feet": None},
                      "clips": 0, "seed": 0}
+    # and train all's line for it says so instead of failing on the missing figures
+    assert train_bundle.root_check_summary(check) == (
+        "root path: the decoder's (no training clip could be danced to check the feet's)")
 
 
 def test_the_shipped_salsa_bundle_loads_by_name_and_generates(tmp_path, capsys):

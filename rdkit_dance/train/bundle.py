@@ -13,7 +13,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-__all__ = ["train_all", "check_root_from_feet", "CHECK_CLIPS", "CHECK_SECONDS"]
+__all__ = ["train_all", "check_root_from_feet", "root_check_summary", "CHECK_CLIPS",
+           "CHECK_SECONDS"]
 
 #: check_root_from_feet dances at most this many training clips (spread evenly over the split),
 #: each for at most this many seconds: 4.8 s on a CPU for the salsa's 22. The first 8
@@ -158,11 +159,19 @@ def train_all(corpus_dir: str | Path, out_dir: str | Path, preset: str = "tiny",
         manifest["training_seconds"]["generation_checks"] = round(time.perf_counter() - t, 1)
         write_manifest(out, json.loads(json.dumps(manifest, default=str)))
         if log:
-            r = check["root_speed_ratio"]
-            log(f"root path: {'from the feet' if check['kept'] else 'the decoder'}'s (generated "
-                f"dances on {check['clips']} training clips travel at {r['decoder']:.2f} of the "
-                f"dancers' speed with the decoder's path, {r['feet']:.2f} with the feet's)")
+            log(root_check_summary(check))
     return out
+
+
+def root_check_summary(check: Mapping[str, Any]) -> str:
+    """The line ``train all`` prints for a :func:`check_root_from_feet` result."""
+    r = check["root_speed_ratio"]
+    if not check["clips"]:
+        return ("root path: the decoder's (no training clip could be danced to check the "
+                "feet's)")
+    return (f"root path: {'the feet' if check['kept'] else 'the decoder'}'s (generated dances "
+            f"on {check['clips']} training clips travel at {r['decoder']:.2f} of the dancers' "
+            f"speed with the decoder's path, {r['feet']:.2f} with the feet's)")
 
 
 def _root_speed(joints: Any, fps: float) -> float:
