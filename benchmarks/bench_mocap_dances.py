@@ -79,11 +79,7 @@ def assemble(corpus_dir: Path, tokenizer: Path, interpolator: Path, out: Path,
 def music_on_beats(frames: np.ndarray, n_frames: int):
     """A :class:`rdkit_dance.audio.Music` with these beat frames and no audio."""
     from rdkit_dance.audio import Music
-    f = np.asarray(frames, np.int64)
-    tempo = 3600.0 / float(np.median(np.diff(f))) if len(f) > 1 else 0.0
-    return Music(path=None, y=None, sr=22050, duration=n_frames / 60.0,
-                 beat_times=f / 60.0, beat_frames=f, tempo=tempo,
-                 onset_env=np.zeros(0, np.float32), onset_times=np.zeros(0), fps=60.0)
+    return Music.from_beat_frames(frames, n_frames, fps=60.0)
 
 
 def windows(joints: np.ndarray) -> list[np.ndarray]:

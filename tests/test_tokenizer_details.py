@@ -252,6 +252,18 @@ def test_detail_table_gives_generated_codes_the_training_details(make_motion, tm
         _tok(make_motion).set_detail_table(clips)
 
 
+def test_train_summary_with_a_detail_table_says_what_generated_codes_decode_with():
+    """With a detail table (detail_lookup) generated codes decode with looked-up details:
+    the summary gives that figure and the ids alone beside it."""
+    from rdkit_dance.cli.train import bundle_figures
+    tok = {"mpjpe_m": 0.034, "mpjpe_ids_only_m": 0.066, "mpjpe_filled_details_m": 0.0725,
+           "eval_split": "test", "n_eval_clips": 6, "config": {"detail_layers": 4}}
+    line = bundle_figures({"metrics": {"tokenizer": tok}})[0]
+    assert line.startswith("tokenizer: test MPJPE 3.40 cm on 6 clip(s) (with its 4 detail "
+                           "codes; the ids with looked-up details, as generated codes decode: "
+                           "7.25 cm; the ids alone 6.60 cm)")
+
+
 def test_train_summary_says_what_the_ids_alone_reconstruct():
     """`train all` prints the whole reconstruction and, for a tokenizer with details, the
     ids alone (what a generated dance is decoded from); without details, as before."""

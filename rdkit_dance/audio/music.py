@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -66,6 +67,17 @@ class Music:
     onset_env: np.ndarray
     onset_times: np.ndarray
     fps: float = 60.0
+
+    @classmethod
+    def from_beat_frames(cls, frames: Any, n_frames: int, fps: float = 60.0) -> "Music":
+        """Beats without audio: ``frames`` (motion frames at ``fps``) over ``n_frames``
+        frames, the tempo from their median interval (0 for fewer than two). What a dance's
+        own beats become for :func:`rdkit_dance.generate` (a corpus without music)."""
+        f = np.asarray(frames, np.int64)
+        gap = float(np.median(np.diff(f))) if len(f) > 1 else 0.0
+        return cls(path=None, y=None, sr=22050, duration=n_frames / fps, beat_times=f / fps,
+                   beat_frames=f, tempo=60.0 * fps / gap if gap > 0 else 0.0,
+                   onset_env=np.zeros(0, np.float32), onset_times=np.zeros(0), fps=fps)
 
     @property
     def n_beats(self) -> int:

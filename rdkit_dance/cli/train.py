@@ -254,8 +254,13 @@ def bundle_figures(manifest: dict) -> list[str]:
         ids = ""
         if "mpjpe_ids_only_m" in tok:   # a tokenizer with detail codes
             n = tok.get("config", {}).get("detail_layers")
-            ids = (f" (with its {f'{n} ' if n else ''}detail codes; the ids alone, as "
-                   f"generated codes decode: {100 * tok['mpjpe_ids_only_m']:.2f} cm)")
+            alone = f"{100 * tok['mpjpe_ids_only_m']:.2f} cm"
+            if "mpjpe_filled_details_m" in tok:   # generated codes take looked-up details
+                said = (f"the ids with looked-up details, as generated codes decode: "
+                        f"{100 * tok['mpjpe_filled_details_m']:.2f} cm; the ids alone {alone}")
+            else:
+                said = f"the ids alone, as generated codes decode: {alone}"
+            ids = f" (with its {f'{n} ' if n else ''}detail codes; {said})"
         out.append(f"tokenizer: {tok.get('eval_split', 'test')} MPJPE "
                    f"{100 * tok['mpjpe_m']:.2f} cm on {tok.get('n_eval_clips', '?')} clip(s)"
                    f"{ids}; codes used there: {', '.join(use)}")

@@ -17,7 +17,7 @@ __all__ = ["train_all", "check_root_from_feet", "root_check_summary", "CHECK_CLI
            "CHECK_SECONDS"]
 
 #: check_root_from_feet dances at most this many training clips (spread evenly over the split),
-#: each for at most this many seconds: 4.8 s on a CPU for the salsa's 22. The first 8
+#: each for at most this many seconds: 3.5 s on a CPU for the salsa's 22. The first 8
 #: clips alone (all one dancer of the salsa's two) chose the other way.
 CHECK_CLIPS, CHECK_SECONDS = 24, 30.0
 
@@ -215,6 +215,7 @@ def check_root_from_feet(bundle: Any, corpus: Any, seed: int = 0) -> dict[str, A
 
     from ..audio import Music
     from ..bundle import load_bundle
+    from ..contact import root_from_feet
     from ..errors import RdkitDanceError
     from ..pipeline import generate
     from .spans import clip_beat_frames
@@ -231,19 +232,15 @@ def check_root_from_feet(bundle: Any, corpus: Any, seed: int = 0) -> dict[str, A
         beats = np.asarray([f for f in clip_beat_frames(clip, d, fps) if f < n], np.int64)
         if len(beats) < 2:
             continue
-        gap = float(np.median(np.diff(beats)))
-        music = Music(path=None, y=None, sr=22050, duration=n / fps, beat_times=beats / fps,
-                      beat_frames=beats, tempo=60.0 * fps / gap if gap > 0 else 0.0,
-                      onset_env=np.zeros(0, np.float32), onset_times=np.zeros(0), fps=fps)
-        try:
-            speeds = {name: _root_speed(generate(music, seed=seed, bundle=b,
-                                                 generation={"root_from_feet": on}).joints, fps)
-                      for name, on in (("decoder", False), ("feet", True))}
+        try:   # danced once: the finishing after root_from_feet leaves the root's x, z alone
+            raw = generate(Music.from_beat_frames(beats, n, fps), seed=seed, bundle=b,
+                           generation={"root_from_feet": False}, rigid=False,
+                           clean_feet=False).joints
         except RdkitDanceError:     # a clip generate() refuses (too few usable beats): skipped
             continue
         real.append(_root_speed(d.joints[:n], fps))
-        for name, v in speeds.items():
-            gen[name].append(v)
+        gen["decoder"].append(_root_speed(raw, fps))
+        gen["feet"].append(_root_speed(root_from_feet(raw, fps=fps), fps))
     if not real or min(real) <= 0:
         return {"kept": False, "root_speed_ratio": {"decoder": None, "feet": None},
                 "clips": len(real), "seed": seed}

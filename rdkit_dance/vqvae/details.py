@@ -5,8 +5,8 @@ training clips' bottom ids and details (:meth:`~rdkit_dance.vqvae.Tokenizer.set_
 a generated sequence, which has ids only, then takes for slot i the details of a training
 slot whose ids around it are the same: i-2..i+2, else i-1..i+1, else i alone (the middle
 one of the training slots that match: one fixed choice), and -1 (no detail) for an id the
-table never saw. Measured in docs/tokenizer.md ("Details for generated codes"): off in every
-preset.
+table never saw. Measured in docs/tokenizer.md ("Details for generated codes"): on in the
+``mocap`` preset (``detail_lookup``), off in the others.
 
 Also what a :class:`~rdkit_dance.vqvae.Tokenizer` decode does with details: the check of
 given ones (:func:`check_codes`) and filling in missing ones (:func:`fill`: the table, else
